@@ -1,0 +1,1 @@
+"""Ego policies and learners for mixed-traffic."""

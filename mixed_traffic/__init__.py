@@ -1,0 +1,54 @@
+"""mixed-traffic: reinforcement learning among modelled human drivers.
+
+    import mixed_traffic
+    env = mixed_traffic.ego_env("paper-two-lane")          # gymnasium.Env, MVs drive themselves
+    penv = mixed_traffic.parallel_env("paper-two-lane")    # pettingzoo.ParallelEnv, MVs are agents
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+import gymnasium
+
+from mixed_traffic.drivers.regret import RegretParams
+from mixed_traffic.drivers.regret_driver import RegretDriver
+from mixed_traffic.env.ego import EgoEnv
+from mixed_traffic.env.parallel import MixedTrafficParallelEnv
+from mixed_traffic.scenario import Scenario, ScenarioError, builtin_names, load_scenario
+
+try:
+    __version__ = version("mixed-traffic")
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0.0.0"
+
+GYM_ID = "MixedTraffic-v0"
+
+
+def parallel_env(scenario: str = "paper-two-lane", render_mode: str | None = None, **overrides) -> MixedTrafficParallelEnv:
+    """The PettingZoo parallel env: the ego and every MV are agents (see MixedTrafficParallelEnv)."""
+    return MixedTrafficParallelEnv(scenario, render_mode=render_mode, **overrides)
+
+
+def ego_env(scenario: str = "paper-two-lane", render_mode: str | None = None, **overrides) -> EgoEnv:
+    """The Gymnasium env of the ego alone, its MVs on their RegretDriver (see EgoEnv)."""
+    return EgoEnv(scenario, render_mode=render_mode, **overrides)
+
+
+if GYM_ID not in gymnasium.registry:
+    gymnasium.register(id=GYM_ID, entry_point="mixed_traffic.env.ego:EgoEnv")
+
+__all__ = [
+    "GYM_ID",
+    "EgoEnv",
+    "MixedTrafficParallelEnv",
+    "RegretDriver",
+    "RegretParams",
+    "Scenario",
+    "ScenarioError",
+    "builtin_names",
+    "ego_env",
+    "load_scenario",
+    "parallel_env",
+    "__version__",
+]

@@ -1,0 +1,29 @@
+"""Car following: the Intelligent Driver Model (Treiber et al., 2000)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class IDMParams:
+    accel: float = 2.0  # [m/s^2] maximum acceleration
+    comfortable_brake: float = 2.0  # [m/s^2]
+    min_gap: float = 2.0  # [m] standstill gap
+    time_headway: float = 1.5  # [s]
+    delta: float = 4.0  # free-road exponent
+
+
+def idm_acceleration(
+    speed: float, best_speed: float, gap: float | None, leader_speed: float, p: IDMParams = IDMParams()
+) -> float:
+    """[m/s^2] IDM acceleration towards ``best_speed``; ``gap=None`` means a free road."""
+    free = 1.0 - (max(speed, 0.0) / max(best_speed, 0.1)) ** p.delta
+    if gap is None:
+        return p.accel * free
+    closing = speed - leader_speed
+    desired_gap = p.min_gap + max(
+        0.0, speed * p.time_headway + speed * closing / (2.0 * math.sqrt(p.accel * p.comfortable_brake))
+    )
+    return p.accel * (free - (desired_gap / max(gap, 0.1)) ** 2)

@@ -1,0 +1,129 @@
+"""RegretDriver: the default MV policy, from an MV observation to a Discrete(9) action.
+
+Lane changes follow the regret model (SPEC §1); speed follows IDM towards the driver's
+best speed ``v_b``. One driver object drives one MV and keeps two pieces of state: the
+lane change it has started (held until the change ends) and the remainder of the
+acceleration quantiser.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
+from mixed_traffic.drivers.following import IDMParams, idm_acceleration
+from mixed_traffic.drivers.observation import SIDES, MVObs
+from mixed_traffic.drivers.regret import RegretParams, net_advantage
+
+LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
+
+
+def is_blocked(obs: np.ndarray, sensing_range: float) -> bool:
+    """A slower leader within sensing range: the driver has a lane-change decision to make."""
+    return bool(obs[MVObs.LEADER_GAP] < sensing_range and obs[MVObs.LEADER_SPEED] < obs[MVObs.BEST_SPEED])
+
+
+def side_advantages(obs: np.ndarray, params: RegretParams, sensing_range: float) -> dict[str, float]:
+    """e_ck of changing to each side lane that exists, from an MV observation.
+
+    Nobody approaching within ``sensing_range`` means ``t_c = inf`` and ``v_f = v_b``;
+    somebody alongside in that lane (a negative gap) gives ``-inf``: keep.
+    """
+    v_c, v_b = float(obs[MVObs.SPEED]), float(obs[MVObs.BEST_SPEED])
+    v_s = float(obs[MVObs.LEADER_SPEED])
+    advantages = {}
+    for side, (_, exists, rear_gap, rear_speed, front_gap, _) in SIDES.items():
+        if obs[exists] < 0.5:
+            continue
+        d = float(obs[rear_gap])
+        if d < 0.0 or obs[front_gap] < 0.0:
+            advantages[side] = -math.inf
+            continue
+        v_f = float(obs[rear_speed])
+        if d >= sensing_range:
+            d, v_f = math.inf, v_b
+        advantages[side] = net_advantage(v_s, v_c, v_f, v_b, d, params)
+    return advantages
+
+
+class RegretDriver:
+    """A modelled human driver.
+
+    Each decision asks, in order:
+
+    1. Is a lane change under way? Then steer on towards the target lane until the
+       vehicle's centre is in it; lane keeping then centres it and the change ends.
+    2. Is the driver blocked, a slower leader within sensing range (``v_s < v_b``)?
+       If not, keep the lane: there is nothing to decide.
+    3. For each side lane that exists and has nobody alongside: the net advantage
+       ``e_ck`` of changing there (an approaching vehicle beyond sensing range counts as
+       absent: ``t_c = inf``, ``v_f = v_b``). Change to the side with the largest
+       positive ``e_ck``, else keep.
+
+    Speed: IDM on the leader (and, during a change, on the target lane's leader too),
+    quantised to the action's three accelerations by error feedback, so that the mean
+    acceleration over a few decisions is IDM's.
+    """
+
+    def __init__(
+        self,
+        params: RegretParams = RegretParams(),
+        idm: IDMParams = IDMParams(),
+        acceleration: float = 2.0,
+        sensing_range: float = 60.0,
+    ):
+        self.params = params
+        self.idm = idm
+        self.acceleration = acceleration  # [m/s^2] the a_x of the accelerate / brake actions
+        self.sensing_range = sensing_range  # [m]
+        self.reset()
+
+    def reset(self) -> None:
+        self.target_lane: int | None = None  # the lane a change under way goes to
+        self._accel_remainder = 0.0  # [m/s^2] what quantising has not yet delivered
+
+    def lane_change_advantage(self, obs: np.ndarray) -> dict[str, float]:
+        """e_ck for each side lane the driver could change to now (blocked or not)."""
+        return side_advantages(obs, self.params, self.sensing_range)
+
+    def act(self, obs: np.ndarray) -> int:
+        lane = int(round(float(obs[MVObs.LANE])))
+        if self.target_lane is None and is_blocked(obs, self.sensing_range):
+            advantages = self.lane_change_advantage(obs)
+            side = max(advantages, key=advantages.get, default=None)
+            if side is not None and advantages[side] > 0.0:
+                self.target_lane = lane + SIDES[side][0]
+        lateral = self._lateral(obs, lane)
+        return action_index(lateral, self._longitudinal(obs))
+
+    def _lateral(self, obs: np.ndarray, lane: int) -> int:
+        if self.target_lane is None:
+            return KEEP
+        if lane != self.target_lane:
+            return LEFT if self.target_lane > lane else RIGHT
+        if abs(float(obs[MVObs.LANE_OFFSET])) < LANE_CHANGE_DONE_OFFSET:
+            self.target_lane = None
+        return KEEP
+
+    def _longitudinal(self, obs: np.ndarray) -> int:
+        v, v_b = float(obs[MVObs.SPEED]), float(obs[MVObs.BEST_SPEED])
+        gap, speed = self._gap(obs[MVObs.LEADER_GAP]), float(obs[MVObs.LEADER_SPEED])
+        wanted = idm_acceleration(v, v_b, gap, speed, self.idm)
+        lane = int(round(float(obs[MVObs.LANE])))
+        if self.target_lane is not None and self.target_lane != lane:
+            _, exists, _, _, front_gap, front_speed = SIDES["left" if self.target_lane > lane else "right"]
+            if obs[exists] > 0.5:
+                gap, speed = self._gap(obs[front_gap]), float(obs[front_speed])
+                wanted = min(wanted, idm_acceleration(v, v_b, gap, speed, self.idm))
+        # Error feedback: deliver IDM's acceleration on average with three levels.
+        a = self.acceleration
+        target = wanted + self._accel_remainder
+        level = ACCELERATE if target > a / 2 else BRAKE if target < -a / 2 else HOLD
+        delivered = (level - 1) * a
+        self._accel_remainder = min(max(target - delivered, -a), a)
+        return level
+
+    def _gap(self, gap: float) -> float | None:
+        return None if gap >= self.sensing_range else max(float(gap), 0.0)

@@ -1,0 +1,1 @@
+"""The envs: PettingZoo parallel (every vehicle an agent) and Gymnasium (the ego alone)."""

@@ -1,0 +1,61 @@
+"""The Gymnasium env of the ego alone; its MVs are driven by their policies.
+
+| Action space      | ``Discrete(9)``: ``3 * lateral + longitudinal`` (see :mod:`mixed_traffic.actions`) |
+|-------------------|-------------------------------------------------------------------------------------|
+| Observation space | ``Box(-1, 1, (12,), float32)``: the affordance indicators of :mod:`~mixed_traffic.env.observe` |
+| Reward            | ``w_s r_s + w_v r_v + w_c r_c + w_h r_h``; the parts are in ``info["reward_parts"]`` |
+| Starting state    | the scenario's; ``reset(seed=...)`` seeds the episode's random draws                 |
+| Episode end       | terminated on collision, off-road or the road's end; truncated at the time limit     |
+| Arguments         | ``scenario`` (a built-in name or a ``.toml`` path), ``render_mode``, overrides       |
+
+``info`` is the ego's info of :class:`~mixed_traffic.env.parallel.MixedTrafficParallelEnv`:
+``collision``, ``collided_with``, ``off_road``, ``reached_end``, ``speed``, ``progress``,
+``reward_parts``, ``mv_collisions`` and ``mvs`` (each MV's ``decision``, ``e_ck``, ...).
+
+Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv
+from mixed_traffic.scenario import Scenario
+
+
+class EgoEnv(gym.Env):
+    metadata = MixedTrafficParallelEnv.metadata
+
+    def __init__(self, scenario: str | Scenario = "paper-two-lane", render_mode: str | None = None, **overrides):
+        self.parallel = MixedTrafficParallelEnv(scenario, render_mode=render_mode, **overrides)
+        self.scenario = self.parallel.scenario
+        self.render_mode = render_mode
+        self.observation_space = self.parallel.observation_space(EGO)
+        self.action_space = self.parallel.action_space(EGO)
+        self._observations = None
+
+    @property
+    def mv_policies(self):
+        """The MVs' policies, by name; replace one to change how that MV drives."""
+        return self.parallel.mv_policies
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._observations, infos = self.parallel.reset(seed=seed, options=options)
+        return self._observations[EGO], infos[EGO]
+
+    def step(self, action):
+        if self._observations is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an int in 0..{self.action_space.n - 1}, got {action!r}")
+        actions = self.parallel.with_mv_actions(self._observations, ego=int(action))
+        observations, rewards, terminations, truncations, infos = self.parallel.step(actions)
+        self._observations = observations
+        return observations[EGO], rewards[EGO], terminations[EGO], truncations[EGO], infos[EGO]
+
+    def render(self):
+        return self.parallel.render()
+
+    def close(self):
+        self.parallel.close()

@@ -1,0 +1,57 @@
+"""Who is ahead of and behind whom, lane by lane.
+
+A vehicle occupies every lane its footprint overlaps, so a car halfway through a lane
+change is in both lanes: it becomes the leader of the car behind it in the new lane as
+soon as it starts to cross. Gaps are bumper to bumper along x (negative: alongside).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mixed_traffic.world.road import Road
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    front: np.ndarray  # (n, n_lanes) index of the nearest vehicle ahead in each lane, -1 if none
+    front_gap: np.ndarray  # (n, n_lanes) [m] its gap, inf if none
+    rear: np.ndarray  # (n, n_lanes) nearest vehicle behind, -1 if none
+    rear_gap: np.ndarray  # (n, n_lanes) [m]
+    lane: np.ndarray  # (n,) the lane each vehicle's centre is in
+
+
+def occupancy(y: np.ndarray, width: np.ndarray, road: Road) -> np.ndarray:
+    """(n, n_lanes) True where a vehicle's footprint overlaps a lane's band."""
+    lo = (y - width / 2)[:, None]
+    hi = (y + width / 2)[:, None]
+    edges = np.arange(road.n_lanes + 1) * road.lane_width
+    return (hi > edges[None, :-1]) & (lo < edges[None, 1:])
+
+
+def find_neighbours(x, y, length, width, road: Road) -> Neighbours:
+    """Nearest vehicle ahead and behind each vehicle in every lane.
+
+    ``x, y, length, width``: (n,) arrays. Ties in x are broken by index, so every pair
+    is ordered one way.
+    """
+    n = len(x)
+    dx = x[None, :] - x[:, None]  # (n, n) x_j - x_i
+    order = np.arange(n)
+    ahead = (dx > 0) | ((dx == 0) & (order[None, :] > order[:, None]))  # j ahead of i
+    behind = ~ahead & ~np.eye(n, dtype=bool)
+    occupied = occupancy(y, width, road)[None, :, :]  # (1, n, lanes): j in lane k
+    gap = np.abs(dx) - (length[:, None] + length[None, :]) / 2  # (n, n)
+
+    def nearest(mask):
+        key = np.where(mask[:, :, None] & occupied, np.abs(dx)[:, :, None], np.inf)  # (n, n, lanes)
+        index = np.argmin(key, axis=1)  # (n, lanes)
+        found = np.isfinite(np.take_along_axis(key, index[:, None, :], axis=1)[:, 0, :])
+        gaps = np.where(found, np.take_along_axis(gap, index, axis=1), np.inf)
+        return np.where(found, index, -1), gaps
+
+    front, front_gap = nearest(ahead)
+    rear, rear_gap = nearest(behind)
+    return Neighbours(front, front_gap, rear, rear_gap, road.lane_of(y))

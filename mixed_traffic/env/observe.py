@@ -1,0 +1,112 @@
+"""Observations: the ego's 12 affordance indicators and every MV's driver view.
+
+Ego (``Box(-1, 1, (12,), float32)``), in the paper's order:
+
+| i  | name    | meaning                                            | scale                       |
+|----|---------|----------------------------------------------------|-----------------------------|
+| 0  | d_fr    | gap to the nearest vehicle ahead, right lane       | gap / R, nobody: +1         |
+| 1  | v_fr    | its speed minus the ego's                          | dv / 20 m/s, nobody: 0      |
+| 2  | d_fl    | the same, left lane                                |                             |
+| 3  | v_fl    |                                                    |                             |
+| 4  | d_rr    | gap to the nearest vehicle behind, right lane      | -gap / R, nobody: -1        |
+| 5  | v_rr    |                                                    |                             |
+| 6  | d_rl    | the same, left lane                                |                             |
+| 7  | v_rl    |                                                    |                             |
+| 8  | y       | lateral position across the road                   | 2 y / road width - 1        |
+| 9  | v_x     | longitudinal speed                                 | 2 v / 30 m/s - 1            |
+| 10 | steer   | steering angle                                     | angle / max angle           |
+| 11 | throttle| throttle (negative: brake)                         | as is                       |
+
+R is the scenario's ``ego_sensing_range`` (100 m by default); everything is clipped to
+[-1, 1]. "Right" and "left" are the paper's two lanes: on a road of more lanes they are
+the ego's lane and the one to its left, or, in the leftmost lane, the one to its right
+and the ego's. Gaps are bumper to bumper; a vehicle alongside has a negative gap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mixed_traffic.drivers.observation import MV_OBS_SIZE, SIDES, MVObs
+from mixed_traffic.env.neighbours import Neighbours
+from mixed_traffic.world.road import Road
+
+EGO_OBS_SIZE = 12
+EGO_OBS_NAMES = ("d_fr", "v_fr", "d_fl", "v_fl", "d_rr", "v_rr", "d_rl", "v_rl", "y", "v_x", "steer", "throttle")
+REL_SPEED_SCALE = 20.0  # [m/s] relative speeds are divided by this
+SPEED_SCALE = 30.0  # [m/s] v_x in [0, SPEED_SCALE] maps to [-1, 1]
+MAX_OBS_SPEED = 60.0  # [m/s] upper bound of speeds in an MV observation
+EGO = 0  # the ego is vehicle 0 of the world
+
+
+def observed_lanes(ego_lane: int, n_lanes: int) -> tuple[int, int | None]:
+    """(right, left) lanes of the ego's affordance indicators."""
+    if n_lanes == 1:
+        return 0, None
+    right = min(ego_lane, n_lanes - 2)
+    return right, right + 1
+
+
+def ego_observation(state, nb: Neighbours, road: Road, sensing_range: float, steer: float, throttle: float):
+    obs = np.empty(EGO_OBS_SIZE, dtype=np.float64)
+    speed = state["speed"]
+    right, left = observed_lanes(int(nb.lane[EGO]), road.n_lanes)
+    for slot, lane in ((0, right), (1, left)):
+        for offset, who, gaps, sign in ((0, nb.front, nb.front_gap, 1.0), (4, nb.rear, nb.rear_gap, -1.0)):
+            j = -1 if lane is None else who[EGO, lane]
+            if j < 0 or gaps[EGO, lane] > sensing_range:
+                obs[offset + 2 * slot] = sign
+                obs[offset + 2 * slot + 1] = 0.0
+            else:
+                obs[offset + 2 * slot] = sign * gaps[EGO, lane] / sensing_range
+                obs[offset + 2 * slot + 1] = (speed[j] - speed[EGO]) / REL_SPEED_SCALE
+    obs[8] = 2.0 * state["y"][EGO] / road.width - 1.0
+    obs[9] = 2.0 * speed[EGO] / SPEED_SCALE - 1.0
+    obs[10] = steer
+    obs[11] = throttle
+    return np.clip(obs, -1.0, 1.0).astype(np.float32)
+
+
+def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray, np.ndarray]:
+    low = np.zeros(MV_OBS_SIZE, dtype=np.float32)
+    high = np.full(MV_OBS_SIZE, MAX_OBS_SPEED, dtype=np.float32)
+    low[MVObs.LANE_OFFSET], high[MVObs.LANE_OFFSET] = -road.lane_width, road.lane_width
+    high[MVObs.LANE] = road.n_lanes - 1
+    for _, exists, rear_gap, _, front_gap, _ in SIDES.values():
+        high[exists] = 1.0
+        low[[rear_gap, front_gap]], high[[rear_gap, front_gap]] = -sensing_range, sensing_range
+    low[MVObs.LEADER_GAP], high[MVObs.LEADER_GAP] = -sensing_range, sensing_range
+    return low, high
+
+
+def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, best_speed: np.ndarray):
+    """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs)."""
+    n = len(state["x"])
+    mvs = np.arange(1, n)
+    speed = state["speed"]
+    lane = nb.lane[mvs]
+    obs = np.zeros((n - 1, MV_OBS_SIZE), dtype=np.float64)
+    obs[:, MVObs.SPEED] = speed[mvs]
+    obs[:, MVObs.BEST_SPEED] = best_speed
+    obs[:, MVObs.LANE] = lane
+    obs[:, MVObs.LANE_OFFSET] = state["y"][mvs] - road.lane_center(lane)
+
+    def seen(who, gaps, lanes):
+        """Gap and speed of a neighbour in ``lanes``; nobody: (sensing range, best speed)."""
+        j = who[mvs, lanes]
+        g = gaps[mvs, lanes]
+        present = (j >= 0) & (g < sensing_range)
+        return np.where(present, g, sensing_range), np.where(present, speed[np.maximum(j, 0)], best_speed)
+
+    obs[:, MVObs.LEADER_GAP], obs[:, MVObs.LEADER_SPEED] = seen(nb.front, nb.front_gap, lane)
+    for step, exists, rear_gap, rear_speed, front_gap, front_speed in SIDES.values():
+        side = lane + step
+        valid = (side >= 0) & (side < road.n_lanes)
+        side = np.clip(side, 0, road.n_lanes - 1)
+        rg, rs = seen(nb.rear, nb.rear_gap, side)
+        fg, fs = seen(nb.front, nb.front_gap, side)
+        obs[:, exists] = valid
+        for column, values in ((rear_gap, rg), (rear_speed, rs), (front_gap, fg), (front_speed, fs)):
+            obs[:, column] = np.where(valid, values, 0.0)
+    low, high = mv_observation_bounds(road, sensing_range)
+    return np.clip(obs, low, high).astype(np.float32)

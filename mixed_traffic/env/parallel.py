@@ -1,0 +1,263 @@
+"""The PettingZoo parallel env: the ego and every MV are agents of one pymunk world.
+
+| Agents            | ``"ego"`` and one per MV, named as in the scenario (``"green"``, ``"red"``)   |
+|-------------------|--------------------------------------------------------------------------------|
+| Action space      | ``Discrete(9)`` for everyone (see :mod:`mixed_traffic.actions`)               |
+| Ego observation   | ``Box(-1, 1, (12,), float32)``: the paper's affordance indicators              |
+| MV observation    | ``Box(low, high, (16,), float32)``: the driver's view in m and m/s (``MVObs``) |
+| Ego reward        | the paper's, from named parts (``info["ego"]["reward_parts"]``)                |
+| MV reward         | 0: MVs are modelled humans; wrap the env to give them one                      |
+| Arguments         | ``scenario`` (name or path), ``render_mode``, overrides of scenario fields     |
+
+Each step: every agent's action becomes a command ``(v_y, a_x)``, the low-level PID
+controllers turn it into steering and throttle, and the world steps
+``decision_steps`` times (2 by default, at ``dt = 0.1`` s). Then observations,
+rewards and infos are read from the world's state and the contacts it recorded.
+
+The episode ends for everybody when the ego's ends: *terminated* on an ego collision
+(with a vehicle: ``collision``; with the road edge: ``off_road``) or when the ego
+reaches the road's end; *truncated* at the time limit. MVs are truncated then, or
+terminated if they crashed themselves.
+
+To drive only the ego, fill the MVs' actions from their policies (``RegretDriver``
+by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
+
+    env = mixed_traffic.parallel_env()
+    observations, infos = env.reset(seed=0)
+    while env.agents:
+        actions = env.with_mv_actions(observations, ego=4)
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+
+Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from mixed_traffic import actions as act
+from mixed_traffic.control import LowLevelController
+from mixed_traffic.drivers.regret_driver import RegretDriver, is_blocked, side_advantages
+from mixed_traffic.env import observe
+from mixed_traffic.env.neighbours import find_neighbours
+from mixed_traffic.env.reward import reward_parts, total_reward
+from mixed_traffic.scenario import Scenario, load_scenario
+from mixed_traffic.world.world import World
+
+EGO = "ego"
+LATERAL_NAMES = {act.LEFT: "left", act.KEEP: "keep", act.RIGHT: "right"}
+
+
+class MixedTrafficParallelEnv(ParallelEnv):
+    metadata = {"name": "mixed_traffic_v0", "render_modes": ["human", "rgb_array"], "render_fps": 5}
+
+    def __init__(self, scenario: str | Scenario = "paper-two-lane", render_mode: str | None = None, **overrides):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.scenario = load_scenario(scenario)
+        if overrides:
+            self.scenario = self.scenario.with_overrides(**overrides)
+        self.render_mode = render_mode
+        self.possible_agents = [EGO] + [mv.name for mv in self.scenario.mvs]
+        self.agents: list[str] = []
+        s = self.scenario
+        self.mv_policies = {
+            mv.name: RegretDriver(mv.driver, acceleration=s.acceleration, sensing_range=s.mv_sensing_range)
+            for mv in s.mvs
+        }
+        self._best_speed = np.array([mv.best_speed for mv in s.mvs], dtype=float)
+        self._mv_low, self._mv_high = observe.mv_observation_bounds(s.road, s.mv_sensing_range)
+        self._renderer = None
+        self._last = None  # what the renderer shows: (state, infos)
+        self.np_random, _ = seeding.np_random()
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        if agent == EGO:
+            return spaces.Box(-1.0, 1.0, (observe.EGO_OBS_SIZE,), np.float32)
+        return spaces.Box(self._mv_low, self._mv_high, dtype=np.float32)
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Discrete:
+        self._check_agent(agent)
+        return spaces.Discrete(act.N_ACTIONS)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+
+    # --- episode -----------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random, _ = seeding.np_random(seed)
+        s = self.scenario
+        self.world = World(s.road)
+        starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
+        for lane, x, speed in starts:
+            self.world.add_vehicle(s.vehicle, x, float(s.road.lane_center(lane)), speed)
+        self.controllers = [LowLevelController(v, s.road) for v in self.world.vehicles]
+        for policy in self.mv_policies.values():
+            if hasattr(policy, "reset"):
+                policy.reset()
+        self.agents = list(self.possible_agents)
+        self.decisions = 0
+        self._crashed = np.zeros(len(starts), dtype=bool)
+        observations, _, infos = self._observe(contacts=[], lateral=[act.KEEP] * len(starts))
+        return observations, infos
+
+    def with_mv_actions(self, observations: dict, ego: int | None = None) -> dict[str, int]:
+        """An action for every live MV from its policy in ``mv_policies``, plus the ego's."""
+        actions = {name: int(self.mv_policies[name].act(observations[name])) for name in self.agents if name != EGO}
+        if ego is not None:
+            actions[EGO] = int(ego)
+        return actions
+
+    def step(self, actions: dict[str, int]):
+        if not self.agents:
+            raise RuntimeError("the episode has ended (env.agents is empty); call reset() before step()")
+        commands, lateral = self._commands(actions)
+        s = self.scenario
+        contacts = []
+        for _ in range(s.decision_steps):
+            for controller, (v_y, a_x) in zip(self.controllers, commands):
+                controller.apply(v_y, a_x, s.dt)
+            contacts.extend(self.world.step(s.dt))
+        self.decisions += 1
+        observations, rewards, infos = self._observe(contacts, lateral)
+        ego_info = infos[EGO]
+        ego_done = ego_info["collision"] or ego_info["off_road"] or ego_info["reached_end"]
+        out_of_time = self.decisions >= s.max_decisions and not ego_done
+        terminations = {EGO: ego_done}
+        truncations = {EGO: out_of_time}
+        for i, name in enumerate(self.possible_agents[1:], start=1):
+            terminations[name] = bool(self._crashed[i]) and (ego_done or out_of_time)
+            truncations[name] = (ego_done or out_of_time) and not terminations[name]
+        if ego_done or out_of_time:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _commands(self, actions: dict[str, int]):
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(
+                f"no action for {missing}; every live agent needs one "
+                "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
+            )
+        commands, lateral = [], []
+        for name in self.possible_agents:
+            a = actions[name]
+            if isinstance(a, (bool, np.bool_)) or not isinstance(a, (int, np.integer)) or not 0 <= a < act.N_ACTIONS:
+                raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
+            commands.append(act.command(a, self.scenario.lateral_speed, self.scenario.acceleration))
+            lateral.append(act.split(a)[0])
+        unknown = sorted(set(actions) - set(self.possible_agents))
+        if unknown:
+            raise ValueError(f"actions for unknown agents {unknown}; agents are {self.possible_agents}")
+        return commands, lateral
+
+    # --- reading the world -------------------------------------------------------------
+
+    def _observe(self, contacts, lateral):
+        s, road = self.scenario, self.scenario.road
+        state = self.world.state()
+        nb = find_neighbours(state["x"], state["y"], state["length"], state["width"], road)
+        names = self.possible_agents
+        hit_by = [[] for _ in names]
+        off_road = np.zeros(len(names), dtype=bool)
+        for c in contacts:
+            if c.off_road:
+                off_road[c.a] = True
+            else:
+                hit_by[c.a].append(names[c.b])
+                hit_by[c.b].append(names[c.a])
+        self._crashed |= off_road | np.array([bool(h) for h in hit_by])
+
+        ego_vehicle = self.world.vehicles[0]
+        observations = {
+            EGO: observe.ego_observation(
+                state, nb, road, s.ego_sensing_range,
+                ego_vehicle.steer / s.vehicle.max_steer, ego_vehicle.throttle,
+            )
+        }
+        mv_obs = observe.mv_observations(state, nb, road, s.mv_sensing_range, self._best_speed)
+        for i, name in enumerate(names[1:]):
+            observations[name] = mv_obs[i]
+
+        # The ego's reward, from its lane's leader.
+        lane = int(nb.lane[0])
+        front = int(nb.front[0, lane])
+        front_gap = float(nb.front_gap[0, lane]) if front >= 0 else math.inf
+        rel_speed = float(state["speed"][front] - state["speed"][0]) if front >= 0 else 0.0
+        if front_gap > s.ego_sensing_range:
+            front_gap, rel_speed = math.inf, 0.0
+        lane_offset = float(state["y"][0] - road.lane_center(lane))
+        collision = bool(hit_by[0])
+        parts = reward_parts(collision or bool(off_road[0]), float(state["speed"][0]), lane_offset,
+                             front_gap, rel_speed, s.reward)
+        rewards = {name: 0.0 for name in names}
+        rewards[EGO] = total_reward(parts, s.reward)
+
+        mv_infos = {}
+        for i, name in enumerate(names[1:], start=1):
+            policy = self.mv_policies[name]
+            driver = s.mvs[i - 1].driver
+            obs = mv_obs[i - 1]
+            mv_infos[name] = {
+                "collision": bool(hit_by[i]),
+                "collided_with": hit_by[i],
+                "off_road": bool(off_road[i]),
+                "blocked": is_blocked(obs, s.mv_sensing_range),
+                "e_ck": side_advantages(obs, driver, s.mv_sensing_range),
+                "decision": LATERAL_NAMES[lateral[i]],
+                "changing_to": getattr(policy, "target_lane", None),
+                "speed": float(state["speed"][i]),
+                "lane": int(nb.lane[i]),
+            }
+        mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
+        infos = {
+            EGO: {
+                "collision": collision,
+                "collided_with": hit_by[0],
+                "off_road": bool(off_road[0]),
+                "reached_end": bool(state["x"][0] >= road.length),
+                "speed": float(state["speed"][0]),
+                "progress": float(state["x"][0] / road.length),
+                "x": float(state["x"][0]),
+                "lane": lane,
+                "time": self.decisions * s.decision_period,
+                "reward_parts": parts,
+                "mv_collisions": mv_collisions,
+                "mvs": mv_infos,
+            }
+        }
+        infos.update(mv_infos)
+        self._last = (state, infos)
+        return observations, rewards, infos
+
+    # --- rendering ---------------------------------------------------------------------
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._last is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from mixed_traffic.env.render import Renderer
+
+            self._renderer = Renderer(self.scenario, self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(self.world, self._last[1])
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,40 @@
+"""Road geometry: a straight road of ``n_lanes`` lanes along +x.
+
+Lanes are numbered from the right (lane 0) to the left; ``y`` grows to the left, so the
+road spans ``0 <= y <= n_lanes * lane_width`` and lane ``k``'s centre is at
+``(k + 0.5) * lane_width``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Road:
+    length: float = 400.0  # [m] the ego's episode ends when it gets here
+    n_lanes: int = 2
+    lane_width: float = 3.5  # [m]
+
+    def __post_init__(self):
+        if not (self.length > 0 and self.lane_width > 0 and self.n_lanes >= 1):
+            raise ValueError(
+                f"Road needs length > 0, lane_width > 0 and n_lanes >= 1; got {self}"
+            )
+
+    @property
+    def width(self) -> float:
+        """[m] from the right edge (y = 0) to the left edge."""
+        return self.n_lanes * self.lane_width
+
+    def lane_center(self, lane):
+        """[m] y of the centre of ``lane`` (int or array)."""
+        return (np.asarray(lane) + 0.5) * self.lane_width
+
+    def lane_of(self, y):
+        """The lane whose band contains ``y``, clipped to the road's lanes."""
+        lane = np.floor(np.asarray(y, dtype=float) / self.lane_width).astype(int)
+        lane = np.clip(lane, 0, self.n_lanes - 1)
+        return int(lane) if lane.ndim == 0 else lane
