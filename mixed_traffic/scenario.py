@@ -176,7 +176,7 @@ def load_scenario(scenario: str | Path | Scenario) -> Scenario:
 
 
 _TABLES = {  # TOML table -> (dataclass, {toml key: field name})
-    "road": (Road, {"length": "length", "lanes": "n_lanes", "lane_width": "lane_width"}),
+    "road": (Road, {"length": "length", "lanes": "n_lanes", "lane_width": "lane_width", "shoulder": "shoulder"}),
     "ego": (EgoSpec, None),
     "reward": (RewardConfig, None),
     "safety": (SafetyConfig, None),

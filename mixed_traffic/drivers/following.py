@@ -18,8 +18,13 @@ class IDMParams:
 def idm_acceleration(
     speed: float, best_speed: float, gap: float | None, leader_speed: float, p: IDMParams = IDMParams()
 ) -> float:
-    """[m/s^2] IDM acceleration towards ``best_speed``; ``gap=None`` means a free road."""
-    free = 1.0 - (max(speed, 0.0) / max(best_speed, 0.1)) ** p.delta
+    """[m/s^2] IDM acceleration towards ``best_speed``; ``gap=None`` means a free road.
+
+    A driver whose best speed is 0 wants to stand still: it brakes comfortably to a stop.
+    """
+    if best_speed <= 0.0:
+        return -p.comfortable_brake if speed > 0.0 else 0.0
+    free = 1.0 - (max(speed, 0.0) / best_speed) ** p.delta
     if gap is None:
         return p.accel * free
     closing = speed - leader_speed

@@ -67,8 +67,10 @@ class RegretParams:
 
 def regret_effect(du, params: RegretParams = RegretParams()):
     """q(du) = sigma1 sinh(sigma2 du) + sigma3 du, clipped to stay finite."""
-    arg = np.clip(params.sigma2 * np.asarray(du, dtype=float), -SINH_ARG_MAX, SINH_ARG_MAX)
-    q = params.sigma1 * np.sinh(arg) + params.sigma3 * np.asarray(du, dtype=float)
+    du = np.asarray(du, dtype=float)
+    arg = np.clip(params.sigma2 * du, -SINH_ARG_MAX, SINH_ARG_MAX)
+    with np.errstate(over="ignore"):  # a huge sigma1 can still overflow: clipped below
+        q = params.sigma1 * np.sinh(arg) + params.sigma3 * du
     return np.clip(q, -MAX_REGRET, MAX_REGRET)
 
 

@@ -1,8 +1,8 @@
 """Road geometry: a straight road of ``n_lanes`` lanes along +x.
 
 Lanes are numbered from the right (lane 0) to the left; ``y`` grows to the left, so the
-road spans ``0 <= y <= n_lanes * lane_width`` and lane ``k``'s centre is at
-``(k + 0.5) * lane_width``.
+lanes span ``0 <= y <= n_lanes * lane_width`` and lane ``k``'s centre is at
+``(k + 0.5) * lane_width``. Solid edges stand ``shoulder`` metres beyond the outer lanes.
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ class Road:
     length: float = 400.0  # [m] the ego's episode ends when it gets here
     n_lanes: int = 2
     lane_width: float = 3.5  # [m]
+    shoulder: float = 0.0  # [m] paved margin between the outer lanes and the edge walls
 
     def __post_init__(self):
-        if not (self.length > 0 and self.lane_width > 0 and self.n_lanes >= 1):
-            raise ValueError(
-                f"Road needs length > 0, lane_width > 0 and n_lanes >= 1; got {self}"
-            )
+        if not (self.length > 0 and self.lane_width > 0 and self.n_lanes >= 1 and self.shoulder >= 0):
+            raise ValueError(f"Road needs length > 0, lane_width > 0, n_lanes >= 1 and shoulder >= 0; got {self}")
 
     @property
     def width(self) -> float:

@@ -20,7 +20,7 @@ from mixed_traffic.world.vehicle import Vehicle, VehicleSpec
 
 VEHICLE = 1  # pymunk collision types
 EDGE = 2
-EDGE_RADIUS = 0.1  # [m] the edges are thin walls along y = 0 and y = road.width
+EDGE_RADIUS = 0.1  # [m] the edges are thin walls along the road, a shoulder beyond the lanes
 EDGE_OVERHANG = 200.0  # [m] the edges run on past the road's end and before its start
 
 
@@ -52,7 +52,7 @@ class World:
 
     def _add_edges(self) -> None:
         start, end = -EDGE_OVERHANG, self.road.length + EDGE_OVERHANG
-        for y in (0.0, self.road.width):
+        for y in (-self.road.shoulder, self.road.width + self.road.shoulder):
             edge = pymunk.Segment(self.space.static_body, (start, y), (end, y), EDGE_RADIUS)
             edge.collision_type = EDGE
             edge.friction = 0.5

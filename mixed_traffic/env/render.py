@@ -1,0 +1,107 @@
+"""Top-down rendering with pygame (imported here only, so rendering off costs nothing).
+
+Lanes in grey with dashed markings, the ego blue, MVs green, a crashed vehicle red. A
+blocked MV (a slower leader ahead) carries its current decision: an arrow towards the
+lane it is changing to, or a bar for "keep" in orange. The camera follows the ego.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from mixed_traffic.scenario import Scenario
+
+PIXELS_PER_METRE = 8
+VIEW_LENGTH = 120.0  # [m] of road shown, 30 m behind the ego and 90 m ahead
+BEHIND = 30.0  # [m]
+MARGIN = 2.0  # [m] shown beyond each road edge
+COLOURS = {
+    "grass": (70, 110, 70),
+    "road": (90, 90, 90),
+    "marking": (230, 230, 230),
+    "edge": (250, 250, 250),
+    "ego": (40, 90, 220),
+    "mv": (40, 170, 70),
+    "crashed": (220, 40, 40),
+    "decision": (255, 160, 0),
+    "text": (255, 255, 255),
+}
+
+
+class Renderer:
+    def __init__(self, scenario: Scenario, mode: str, fps: int):
+        if mode == "rgb_array":
+            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        import pygame
+
+        self.pygame = pygame
+        self.scenario = scenario
+        self.mode = mode
+        self.fps = fps
+        pygame.init()
+        self.size = (int(VIEW_LENGTH * PIXELS_PER_METRE), int((scenario.road.width + 2 * MARGIN) * PIXELS_PER_METRE))
+        self.surface = pygame.Surface(self.size)
+        self.window = pygame.display.set_mode(self.size) if mode == "human" else None
+        self.clock = pygame.time.Clock() if mode == "human" else None
+        self.font = pygame.font.Font(None, 16)
+
+    def _to_pixels(self, x: float, y: float, x0: float) -> tuple[int, int]:
+        """World metres to pixels: x to the right, y (left of the road) upwards."""
+        return (
+            int(round((x - x0) * PIXELS_PER_METRE)),
+            int(round((self.scenario.road.width + MARGIN - y) * PIXELS_PER_METRE)),
+        )
+
+    def draw(self, world, infos: dict):
+        pg, road, surface = self.pygame, self.scenario.road, self.surface
+        x0 = world.vehicles[0].x - BEHIND
+        surface.fill(COLOURS["grass"])
+        top_left = self._to_pixels(x0, road.width, x0)
+        pg.draw.rect(surface, COLOURS["road"], (*top_left, self.size[0], int(road.width * PIXELS_PER_METRE)))
+        for k in range(road.n_lanes + 1):
+            y = k * road.lane_width
+            edge = k in (0, road.n_lanes)
+            start = math.floor(x0 / 6) * 6
+            for x in np.arange(start, x0 + VIEW_LENGTH, 1 if edge else 6):
+                pg.draw.line(surface, COLOURS["edge" if edge else "marking"],
+                             self._to_pixels(x, y, x0), self._to_pixels(x + (1 if edge else 3), y, x0), 2)
+        end = self._to_pixels(road.length, 0, x0)[0]
+        pg.draw.line(surface, COLOURS["marking"], (end, top_left[1]), (end, self._to_pixels(0, 0, x0)[1]), 3)
+        names = [None, *(mv.name for mv in self.scenario.mvs)]
+        for i, vehicle in enumerate(world.vehicles):
+            info = infos["ego"] if i == 0 else infos[names[i]]
+            crashed = info["collision"] or info["off_road"]
+            colour = COLOURS["crashed"] if crashed else COLOURS["ego" if i == 0 else "mv"]
+            corners = [self._to_pixels(*vehicle.body.local_to_world(v), x0) for v in vehicle.shape.get_vertices()]
+            pg.draw.polygon(surface, colour, corners)
+            if i > 0 and info["blocked"]:
+                self._draw_decision(vehicle, info, x0)
+        label = f"t = {infos['ego']['time']:.1f} s   v = {infos['ego']['speed']:.1f} m/s"
+        surface.blit(self.font.render(label, True, COLOURS["text"]), (4, 4))
+        if self.mode == "human":
+            self.window.blit(surface, (0, 0))
+            pg.event.pump()
+            pg.display.flip()
+            self.clock.tick(self.fps)
+            return None
+        return np.transpose(pg.surfarray.array3d(surface), (1, 0, 2)).copy()
+
+    def _draw_decision(self, vehicle, info: dict, x0: float) -> None:
+        """An arrow towards the lane a blocked MV is moving to, or a bar when it keeps."""
+        pg, surface, colour = self.pygame, self.surface, COLOURS["decision"]
+        cx, cy = self._to_pixels(vehicle.x, vehicle.y, x0)
+        if info["decision"] == "keep":
+            pg.draw.line(surface, colour, (cx - 8, cy), (cx + 8, cy), 3)
+            return
+        direction = -1 if info["decision"] == "left" else 1  # screen y grows downwards
+        tip = cy + 14 * direction
+        pg.draw.line(surface, colour, (cx, cy), (cx, tip), 3)
+        pg.draw.polygon(surface, colour, [(cx - 5, tip - 5 * direction), (cx + 5, tip - 5 * direction), (cx, tip)])
+
+    def close(self) -> None:
+        if self.window is not None:
+            self.pygame.display.quit()
+        self.window = None
