@@ -25,7 +25,9 @@ except PackageNotFoundError:  # running from a source tree that was never instal
 GYM_ID = "MixedTraffic-v0"
 
 
-def parallel_env(scenario: str = "paper-two-lane", render_mode: str | None = None, **overrides) -> MixedTrafficParallelEnv:
+def parallel_env(
+    scenario: str = "paper-two-lane", render_mode: str | None = None, **overrides
+) -> MixedTrafficParallelEnv:
     """The PettingZoo parallel env: the ego and every MV are agents (see MixedTrafficParallelEnv)."""
     return MixedTrafficParallelEnv(scenario, render_mode=render_mode, **overrides)
 

@@ -1,65 +1,14 @@
-"""The ``mixed-traffic`` command line."""
+"""The ``mixed-traffic`` command line: each command lives in ``mixed_traffic/commands/``."""
 
 from __future__ import annotations
 
 import argparse
-import json
+import importlib
 import sys
-from collections import Counter
 
 import mixed_traffic
 
-
-def episode_outcome(info: dict, truncated: bool) -> str:
-    if info["collision"]:
-        return "collision with " + ", ".join(info["collided_with"])
-    if info["off_road"]:
-        return "off-road"
-    if info["reached_end"]:
-        return "reached the end"
-    return "time limit" if truncated else "running"
-
-
-def run_episodes(scenario: str, episodes: int, seed: int, policy: str):
-    """Play ``episodes`` episodes of the ego env with a simple policy; yield one record each."""
-    from agents.simple import CruisePolicy, RandomPolicy
-
-    env = mixed_traffic.ego_env(scenario)
-    ego = RandomPolicy(seed) if policy == "random" else CruisePolicy()
-    for episode in range(episodes):
-        obs, info = env.reset(seed=seed + episode)
-        total, steps, terminated, truncated = 0.0, 0, False, False
-        lane_changes = Counter()
-        while not (terminated or truncated):
-            obs, reward, terminated, truncated, info = env.step(ego.act(obs))
-            total += reward
-            steps += 1
-            for name, mv in info["mvs"].items():
-                if mv["decision"] != "keep":
-                    lane_changes[name] += 1
-        yield {
-            "episode": episode,
-            "seed": seed + episode,
-            "outcome": episode_outcome(info, truncated),
-            "return": round(total, 3),
-            "decisions": steps,
-            "time_s": round(info["time"], 1),
-            "progress": round(info["progress"], 3),
-            "mv_lane_change_decisions": dict(lane_changes),
-        }
-
-
-def cmd_run(args) -> int:
-    for record in run_episodes(args.scenario, args.episodes, args.seed, args.policy):
-        if args.json:
-            print(json.dumps(record))
-        else:
-            print(
-                f"episode {record['episode']:3d}  seed {record['seed']:4d}  {record['outcome']:<28}"
-                f" return {record['return']:9.1f}  {record['decisions']:4d} decisions"
-                f"  {record['time_s']:5.1f} s  progress {record['progress']:.0%}"
-            )
-    return 0
+COMMANDS = ["run"]  # modules of mixed_traffic.commands, in the order --help lists them
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,22 +18,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"mixed-traffic {mixed_traffic.__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    run = commands.add_parser("run", help="play episodes with a simple ego policy and print their outcomes")
-    run.add_argument("--scenario", default="paper-two-lane", help="built-in name or .toml path (default: %(default)s)")
-    run.add_argument("--episodes", type=int, default=5, help="how many episodes (default: %(default)s)")
-    run.add_argument("--seed", type=int, default=0, help="seed of the first episode; episode i uses seed + i")
-    run.add_argument("--policy", choices=["random", "cruise"], default="random", help="the ego's policy")
-    run.add_argument("--json", action="store_true", help="print one JSON object per episode")
-    run.set_defaults(func=cmd_run)
+    for name in COMMANDS:
+        importlib.import_module(f"mixed_traffic.commands.{name}").register(commands)
     return parser
+
+
+class CommandError(Exception):
+    """A failure to report as one line on stderr with a non-zero exit, not a traceback."""
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except mixed_traffic.ScenarioError as error:
+    except (mixed_traffic.ScenarioError, CommandError) as error:
         print(f"mixed-traffic: error: {error}", file=sys.stderr)
         return 2
 

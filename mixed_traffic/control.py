@@ -1,8 +1,8 @@
-"""Low-level control: PID loops that turn a high-level command into steering and throttle.
+"""Low-level control: PID loops that turn high-level commands into steering and throttle.
 
 A command is ``(v_y, a_x)``: a lateral speed in m/s (positive to the left) and a
-longitudinal acceleration in m/s^2. Every vehicle, ego or MV, has one
-:class:`LowLevelController`, called once per physics step.
+longitudinal acceleration in m/s^2. :class:`LowLevelController` runs the loops of every
+vehicle of a world at once, once per physics step, on (n,) arrays.
 
 - **Longitudinal**: a speed reference integrates ``a_x``; the throttle is the
   feed-forward ``a_x`` plus a PI correction towards the reference.
@@ -17,37 +17,35 @@ So a lane change is: ``v_y = +-1.8`` until the vehicle is in the new lane, then
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from mixed_traffic.world.road import Road
-from mixed_traffic.world.vehicle import Vehicle
+import numpy as np
+
+from mixed_traffic.numeric import clip
+from mixed_traffic.world.world import World
 
 MIN_STEER_SPEED = 0.5  # [m/s] below this the bicycle inversion uses this speed
 
 
-@dataclass
 class PID:
-    kp: float
-    ki: float = 0.0
-    kd: float = 0.0
-    integral_limit: float = 1.0
-    _integral: float = 0.0
-    _previous: float | None = None
+    """PID loops on (n,) error arrays, with a clamped integral (anti-windup)."""
 
-    def __call__(self, error: float, dt: float) -> float:
-        self._integral = max(
-            -self.integral_limit, min(self.integral_limit, self._integral + error * dt)
-        )
-        derivative = 0.0 if self._previous is None else (error - self._previous) / dt
-        self._previous = error
-        return self.kp * error + self.ki * self._integral + self.kd * derivative
+    def __init__(self, n: int, kp: float, ki: float = 0.0, kd: float = 0.0, integral_limit: float = 1.0):
+        self.kp, self.ki, self.kd, self.integral_limit = kp, ki, kd, integral_limit
+        self.integral = np.zeros(n)
+        self.previous: np.ndarray | None = None
+
+    def __call__(self, error: np.ndarray, dt: float) -> np.ndarray:
+        self.integral = clip(self.integral + error * dt, -self.integral_limit, self.integral_limit)
+        derivative = 0.0 if self.previous is None else (error - self.previous) / dt
+        self.previous = error
+        return self.kp * error + self.ki * self.integral + self.kd * derivative
 
 
 @dataclass(frozen=True)
 class ControlGains:
-    speed_kp: float = 0.5  # [1/s] throttle-accel per m/s of speed error
-    speed_ki: float = 0.1
+    speed_kp: float = 0.5  # [1/s] acceleration per m/s of speed error
+    speed_ki: float = 0.1  # [1/s^2]
     lane_keep_gain: float = 1.2  # [1/s] lateral speed per metre off the lane centre
     heading_kp: float = 4.0  # [1/s] yaw rate per radian of heading error
     heading_kd: float = 0.05
@@ -56,36 +54,34 @@ class ControlGains:
 
 
 class LowLevelController:
-    """Turns ``(v_y, a_x)`` commands into one vehicle's ``steer`` and ``throttle``."""
+    """Turns every vehicle's ``(v_y, a_x)`` command into the world's ``steer`` and ``throttle``."""
 
-    def __init__(self, vehicle: Vehicle, road: Road, gains: ControlGains = ControlGains()):
-        self.vehicle = vehicle
-        self.road = road
+    def __init__(self, world: World, gains: ControlGains = ControlGains()):
+        self.world = world
         self.gains = gains
-        self.speed_pid = PID(gains.speed_kp, gains.speed_ki)
-        self.heading_pid = PID(gains.heading_kp, kd=gains.heading_kd)
-        self.speed_reference = vehicle.speed  # [m/s]
+        n = world.n_vehicles
+        self.speed_pid = PID(n, gains.speed_kp, gains.speed_ki)
+        self.heading_pid = PID(n, gains.heading_kp, kd=gains.heading_kd)
+        self.speed_reference = world.state().speed.copy()  # (n,) [m/s]
 
-    def lateral_speed_target(self, v_y: float) -> float:
-        """[m/s] the commanded lateral speed, or lane keeping's when ``v_y`` is 0."""
-        if v_y != 0.0:
-            return v_y
-        y = self.vehicle.y
-        centre = float(self.road.lane_center(self.road.lane_of(y)))
-        return self.gains.lane_keep_gain * (centre - y)
+    def lateral_speed_target(self, y: np.ndarray, v_y: np.ndarray) -> np.ndarray:
+        """[m/s] the commanded lateral speed, or lane keeping's where ``v_y`` is 0."""
+        road = self.world.road
+        centre = road.lane_center(road.lane_of(y))
+        return np.where(v_y != 0.0, v_y, self.gains.lane_keep_gain * (centre - y))
 
-    def apply(self, v_y: float, a_x: float, dt: float) -> None:
-        vehicle, gains, spec = self.vehicle, self.gains, self.vehicle.spec
-        speed = vehicle.speed
+    def apply(self, v_y: np.ndarray, a_x: np.ndarray, dt: float) -> None:
+        world, gains, spec = self.world, self.gains, self.world.spec_arrays
+        state = world.state()
+        speed = state.speed
         # Longitudinal: follow a speed reference that integrates the commanded a_x.
-        ref = min(max(self.speed_reference, speed - gains.max_speed_error), speed + gains.max_speed_error)
+        ref = clip(self.speed_reference, speed - gains.max_speed_error, speed + gains.max_speed_error)
         accel = a_x + self.speed_pid(ref - speed, dt)
-        self.speed_reference = min(max(ref + a_x * dt, 0.0), spec.max_speed)
-        vehicle.throttle = max(-1.0, min(1.0, accel / (spec.accel_max if accel >= 0 else spec.brake_max)))
+        self.speed_reference = clip(ref + a_x * dt, 0.0, spec.max_speed)
+        world.throttle = clip(accel / np.where(accel >= 0.0, spec.accel_max, spec.brake_max), -1.0, 1.0)
         # Lateral: desired lateral speed -> desired heading -> yaw rate -> steering angle.
-        v_lat = self.lateral_speed_target(v_y)
-        steer_speed = max(speed, MIN_STEER_SPEED)
-        heading_target = math.atan2(v_lat, steer_speed)
-        heading_target = max(-gains.max_heading, min(gains.max_heading, heading_target))
-        yaw_rate = self.heading_pid(heading_target - vehicle.heading, dt)
-        vehicle.steer = math.atan(yaw_rate * spec.wheelbase / steer_speed)
+        steer_speed = np.maximum(speed, MIN_STEER_SPEED)
+        heading_target = np.arctan2(self.lateral_speed_target(state.y, v_y), steer_speed)
+        heading_target = clip(heading_target, -gains.max_heading, gains.max_heading)
+        yaw_rate = self.heading_pid(heading_target - state.heading, dt)
+        world.steer = np.arctan(yaw_rate * spec.wheelbase / steer_speed)

@@ -221,7 +221,9 @@ def _parse(text: str, source: str) -> Scenario:
         mv = dict(mv)
         mv.setdefault("name", f"mv_{i}")
         own_driver = mv.pop("driver", None)
-        mv["driver"] = driver if own_driver is None else _build(RegretParams, own_driver, f"{where}.driver", base=driver)
+        if own_driver is not None:
+            driver_of_mv = _build(RegretParams, own_driver, f"{where}.driver", base=driver)
+        mv["driver"] = driver if own_driver is None else driver_of_mv
         mvs.append(_build(MVSpec, mv, where))
     scalars = {}
     for table, keys in _SCALARS.items():

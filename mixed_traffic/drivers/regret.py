@@ -18,9 +18,8 @@ takes floats or numpy arrays that broadcast, and returns finite values for finit
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -45,12 +45,14 @@ def find_neighbours(x, y, length, width, road: Road) -> Neighbours:
     occupied = occupancy(y, width, road)[None, :, :]  # (1, n, lanes): j in lane k
     gap = np.abs(dx) - (length[:, None] + length[None, :]) / 2  # (n, n)
 
+    rows, lanes = np.arange(n)[:, None], np.arange(road.n_lanes)[None, :]
+    distance = np.abs(dx)[:, :, None]
+
     def nearest(mask):
-        key = np.where(mask[:, :, None] & occupied, np.abs(dx)[:, :, None], np.inf)  # (n, n, lanes)
+        key = np.where(mask[:, :, None] & occupied, distance, np.inf)  # (n, n, lanes)
         index = np.argmin(key, axis=1)  # (n, lanes)
-        found = np.isfinite(np.take_along_axis(key, index[:, None, :], axis=1)[:, 0, :])
-        gaps = np.where(found, np.take_along_axis(gap, index, axis=1), np.inf)
-        return np.where(found, index, -1), gaps
+        found = np.isfinite(key[rows, index, lanes])
+        return np.where(found, index, -1), np.where(found, gap[rows, index], np.inf)
 
     front, front_gap = nearest(ahead)
     rear, rear_gap = nearest(behind)

@@ -29,6 +29,7 @@ import numpy as np
 
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, SIDES, MVObs
 from mixed_traffic.env.neighbours import Neighbours
+from mixed_traffic.numeric import clip
 from mixed_traffic.world.road import Road
 
 EGO_OBS_SIZE = 12
@@ -49,7 +50,7 @@ def observed_lanes(ego_lane: int, n_lanes: int) -> tuple[int, int | None]:
 
 def ego_observation(state, nb: Neighbours, road: Road, sensing_range: float, steer: float, throttle: float):
     obs = np.empty(EGO_OBS_SIZE, dtype=np.float64)
-    speed = state["speed"]
+    speed = state.speed
     right, left = observed_lanes(int(nb.lane[EGO]), road.n_lanes)
     for slot, lane in ((0, right), (1, left)):
         for offset, who, gaps, sign in ((0, nb.front, nb.front_gap, 1.0), (4, nb.rear, nb.rear_gap, -1.0)):
@@ -60,11 +61,11 @@ def ego_observation(state, nb: Neighbours, road: Road, sensing_range: float, ste
             else:
                 obs[offset + 2 * slot] = sign * gaps[EGO, lane] / sensing_range
                 obs[offset + 2 * slot + 1] = (speed[j] - speed[EGO]) / REL_SPEED_SCALE
-    obs[8] = 2.0 * state["y"][EGO] / road.width - 1.0
+    obs[8] = 2.0 * state.y[EGO] / road.width - 1.0
     obs[9] = 2.0 * speed[EGO] / SPEED_SCALE - 1.0
     obs[10] = steer
     obs[11] = throttle
-    return np.clip(obs, -1.0, 1.0).astype(np.float32)
+    return clip(obs, -1.0, 1.0).astype(np.float32)
 
 
 def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray, np.ndarray]:
@@ -79,17 +80,17 @@ def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray,
     return low, high
 
 
-def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, best_speed: np.ndarray):
+def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, best_speed: np.ndarray, bounds):
     """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs)."""
-    n = len(state["x"])
+    n = len(state.x)
     mvs = np.arange(1, n)
-    speed = state["speed"]
+    speed = state.speed
     lane = nb.lane[mvs]
     obs = np.zeros((n - 1, MV_OBS_SIZE), dtype=np.float64)
     obs[:, MVObs.SPEED] = speed[mvs]
     obs[:, MVObs.BEST_SPEED] = best_speed
     obs[:, MVObs.LANE] = lane
-    obs[:, MVObs.LANE_OFFSET] = state["y"][mvs] - road.lane_center(lane)
+    obs[:, MVObs.LANE_OFFSET] = state.y[mvs] - road.lane_center(lane)
 
     def seen(who, gaps, lanes):
         """Gap and speed of a neighbour in ``lanes``; nobody: (sensing range, best speed)."""
@@ -102,11 +103,11 @@ def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, bes
     for step, exists, rear_gap, rear_speed, front_gap, front_speed in SIDES.values():
         side = lane + step
         valid = (side >= 0) & (side < road.n_lanes)
-        side = np.clip(side, 0, road.n_lanes - 1)
+        side = clip(side, 0, road.n_lanes - 1)
         rg, rs = seen(nb.rear, nb.rear_gap, side)
         fg, fs = seen(nb.front, nb.front_gap, side)
         obs[:, exists] = valid
         for column, values in ((rear_gap, rg), (rear_speed, rs), (front_gap, fg), (front_speed, fs)):
             obs[:, column] = np.where(valid, values, 0.0)
-    low, high = mv_observation_bounds(road, sensing_range)
-    return np.clip(obs, low, high).astype(np.float32)
+    low, high = bounds  # from mv_observation_bounds(road, sensing_range)
+    return clip(obs, low, high).astype(np.float32)

@@ -33,7 +33,6 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -72,22 +71,22 @@ class MixedTrafficParallelEnv(ParallelEnv):
             for mv in s.mvs
         }
         self._best_speed = np.array([mv.best_speed for mv in s.mvs], dtype=float)
-        self._mv_low, self._mv_high = observe.mv_observation_bounds(s.road, s.mv_sensing_range)
+        self._mv_bounds = observe.mv_observation_bounds(s.road, s.mv_sensing_range)
+        ego_space = spaces.Box(-1.0, 1.0, (observe.EGO_OBS_SIZE,), np.float32)
+        mv_space = spaces.Box(*self._mv_bounds, dtype=np.float32)
+        self._observation_spaces = {a: ego_space if a == EGO else mv_space for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Discrete(act.N_ACTIONS) for a in self.possible_agents}
         self._renderer = None
         self._last = None  # what the renderer shows: (state, infos)
         self.np_random, _ = seeding.np_random()
 
-    @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        if agent == EGO:
-            return spaces.Box(-1.0, 1.0, (observe.EGO_OBS_SIZE,), np.float32)
-        return spaces.Box(self._mv_low, self._mv_high, dtype=np.float32)
+        return self._observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Discrete:
         self._check_agent(agent)
-        return spaces.Discrete(act.N_ACTIONS)
+        return self._action_spaces[agent]
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self.possible_agents:
@@ -103,14 +102,14 @@ class MixedTrafficParallelEnv(ParallelEnv):
         starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
         for lane, x, speed in starts:
             self.world.add_vehicle(s.vehicle, x, float(s.road.lane_center(lane)), speed)
-        self.controllers = [LowLevelController(v, s.road) for v in self.world.vehicles]
+        self.controller = LowLevelController(self.world)
         for policy in self.mv_policies.values():
             if hasattr(policy, "reset"):
                 policy.reset()
         self.agents = list(self.possible_agents)
         self.decisions = 0
         self._crashed = np.zeros(len(starts), dtype=bool)
-        observations, _, infos = self._observe(contacts=[], lateral=[act.KEEP] * len(starts))
+        observations, _, infos = self._observe(contacts=[], lateral=np.full(len(starts), act.KEEP))
         return observations, infos
 
     def with_mv_actions(self, observations: dict, ego: int | None = None) -> dict[str, int]:
@@ -123,12 +122,13 @@ class MixedTrafficParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, int]):
         if not self.agents:
             raise RuntimeError("the episode has ended (env.agents is empty); call reset() before step()")
-        commands, lateral = self._commands(actions)
+        lateral, longitudinal = self._check_actions(actions)
         s = self.scenario
+        v_y = (lateral - 1) * s.lateral_speed
+        a_x = (longitudinal - 1) * s.acceleration
         contacts = []
         for _ in range(s.decision_steps):
-            for controller, (v_y, a_x) in zip(self.controllers, commands):
-                controller.apply(v_y, a_x, s.dt)
+            self.controller.apply(v_y, a_x, s.dt)
             contacts.extend(self.world.step(s.dt))
         self.decisions += 1
         observations, rewards, infos = self._observe(contacts, lateral)
@@ -146,31 +146,30 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _commands(self, actions: dict[str, int]):
+    def _check_actions(self, actions: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+        """(lateral, longitudinal) parts of every vehicle's action, after checking them."""
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(
                 f"no action for {missing}; every live agent needs one "
                 "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
             )
-        commands, lateral = [], []
+        unknown = sorted(set(actions) - set(self.possible_agents))
+        if unknown:
+            raise ValueError(f"actions for unknown agents {unknown}; agents are {self.possible_agents}")
         for name in self.possible_agents:
             a = actions[name]
             if isinstance(a, (bool, np.bool_)) or not isinstance(a, (int, np.integer)) or not 0 <= a < act.N_ACTIONS:
                 raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
-            commands.append(act.command(a, self.scenario.lateral_speed, self.scenario.acceleration))
-            lateral.append(act.split(a)[0])
-        unknown = sorted(set(actions) - set(self.possible_agents))
-        if unknown:
-            raise ValueError(f"actions for unknown agents {unknown}; agents are {self.possible_agents}")
-        return commands, lateral
+        indices = np.fromiter((actions[name] for name in self.possible_agents), dtype=np.int64)
+        return np.divmod(indices, 3)
 
     # --- reading the world -------------------------------------------------------------
 
     def _observe(self, contacts, lateral):
         s, road = self.scenario, self.scenario.road
         state = self.world.state()
-        nb = find_neighbours(state["x"], state["y"], state["length"], state["width"], road)
+        nb = find_neighbours(state.x, state.y, state.length, state.width, road)
         names = self.possible_agents
         hit_by = [[] for _ in names]
         off_road = np.zeros(len(names), dtype=bool)
@@ -182,14 +181,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 hit_by[c.b].append(names[c.a])
         self._crashed |= off_road | np.array([bool(h) for h in hit_by])
 
-        ego_vehicle = self.world.vehicles[0]
         observations = {
             EGO: observe.ego_observation(
-                state, nb, road, s.ego_sensing_range,
-                ego_vehicle.steer / s.vehicle.max_steer, ego_vehicle.throttle,
+                state, nb, road, s.ego_sensing_range, self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
             )
         }
-        mv_obs = observe.mv_observations(state, nb, road, s.mv_sensing_range, self._best_speed)
+        mv_obs = observe.mv_observations(state, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds)
         for i, name in enumerate(names[1:]):
             observations[name] = mv_obs[i]
 
@@ -197,12 +194,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
         lane = int(nb.lane[0])
         front = int(nb.front[0, lane])
         front_gap = float(nb.front_gap[0, lane]) if front >= 0 else math.inf
-        rel_speed = float(state["speed"][front] - state["speed"][0]) if front >= 0 else 0.0
+        rel_speed = float(state.speed[front] - state.speed[0]) if front >= 0 else 0.0
         if front_gap > s.ego_sensing_range:
             front_gap, rel_speed = math.inf, 0.0
-        lane_offset = float(state["y"][0] - road.lane_center(lane))
+        lane_offset = float(state.y[0] - road.lane_center(lane))
         collision = bool(hit_by[0])
-        parts = reward_parts(collision or bool(off_road[0]), float(state["speed"][0]), lane_offset,
+        parts = reward_parts(collision or bool(off_road[0]), float(state.speed[0]), lane_offset,
                              front_gap, rel_speed, s.reward)
         rewards = {name: 0.0 for name in names}
         rewards[EGO] = total_reward(parts, s.reward)
@@ -220,7 +217,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 "e_ck": side_advantages(obs, driver, s.mv_sensing_range),
                 "decision": LATERAL_NAMES[lateral[i]],
                 "changing_to": getattr(policy, "target_lane", None),
-                "speed": float(state["speed"][i]),
+                "speed": float(state.speed[i]),
                 "lane": int(nb.lane[i]),
             }
         mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
@@ -229,10 +226,10 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 "collision": collision,
                 "collided_with": hit_by[0],
                 "off_road": bool(off_road[0]),
-                "reached_end": bool(state["x"][0] >= road.length),
-                "speed": float(state["speed"][0]),
-                "progress": float(state["x"][0] / road.length),
-                "x": float(state["x"][0]),
+                "reached_end": bool(state.x[0] >= road.length),
+                "speed": float(state.speed[0]),
+                "progress": float(state.x[0] / road.length),
+                "x": float(state.x[0]),
                 "lane": lane,
                 "time": self.decisions * s.decision_period,
                 "reward_parts": parts,

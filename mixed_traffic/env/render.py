@@ -57,7 +57,8 @@ class Renderer:
 
     def draw(self, world, infos: dict):
         pg, road, surface = self.pygame, self.scenario.road, self.surface
-        x0 = world.vehicles[0].x - BEHIND
+        state = world.state()
+        x0 = state.x[0] - BEHIND
         surface.fill(COLOURS["grass"])
         top_left = self._to_pixels(x0, road.width, x0)
         pg.draw.rect(surface, COLOURS["road"], (*top_left, self.size[0], int(road.width * PIXELS_PER_METRE)))
@@ -71,14 +72,13 @@ class Renderer:
         end = self._to_pixels(road.length, 0, x0)[0]
         pg.draw.line(surface, COLOURS["marking"], (end, top_left[1]), (end, self._to_pixels(0, 0, x0)[1]), 3)
         names = [None, *(mv.name for mv in self.scenario.mvs)]
-        for i, vehicle in enumerate(world.vehicles):
+        for i in range(world.n_vehicles):
             info = infos["ego"] if i == 0 else infos[names[i]]
             crashed = info["collision"] or info["off_road"]
             colour = COLOURS["crashed"] if crashed else COLOURS["ego" if i == 0 else "mv"]
-            corners = [self._to_pixels(*vehicle.body.local_to_world(v), x0) for v in vehicle.shape.get_vertices()]
-            pg.draw.polygon(surface, colour, corners)
+            pg.draw.polygon(surface, colour, [self._to_pixels(x, y, x0) for x, y in world.corners(i)])
             if i > 0 and info["blocked"]:
-                self._draw_decision(vehicle, info, x0)
+                self._draw_decision(state.x[i], state.y[i], info, x0)
         label = f"t = {infos['ego']['time']:.1f} s   v = {infos['ego']['speed']:.1f} m/s"
         surface.blit(self.font.render(label, True, COLOURS["text"]), (4, 4))
         if self.mode == "human":
@@ -89,10 +89,10 @@ class Renderer:
             return None
         return np.transpose(pg.surfarray.array3d(surface), (1, 0, 2)).copy()
 
-    def _draw_decision(self, vehicle, info: dict, x0: float) -> None:
+    def _draw_decision(self, x: float, y: float, info: dict, x0: float) -> None:
         """An arrow towards the lane a blocked MV is moving to, or a bar when it keeps."""
         pg, surface, colour = self.pygame, self.surface, COLOURS["decision"]
-        cx, cy = self._to_pixels(vehicle.x, vehicle.y, x0)
+        cx, cy = self._to_pixels(x, y, x0)
         if info["decision"] == "keep":
             pg.draw.line(surface, colour, (cx - 8, cy), (cx + 8, cy), 3)
             return

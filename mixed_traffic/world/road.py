@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mixed_traffic.numeric import clip
+
 
 @dataclass(frozen=True)
 class Road:
@@ -35,5 +37,5 @@ class Road:
     def lane_of(self, y):
         """The lane whose band contains ``y``, clipped to the road's lanes."""
         lane = np.floor(np.asarray(y, dtype=float) / self.lane_width).astype(int)
-        lane = np.clip(lane, 0, self.n_lanes - 1)
+        lane = clip(lane, 0, self.n_lanes - 1)
         return int(lane) if lane.ndim == 0 else lane

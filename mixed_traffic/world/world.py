@@ -1,8 +1,10 @@
 """The pymunk world: a road with solid edges and the vehicles on it.
 
-It knows nothing of agents, drivers or rewards. Vehicles are referred to by their index
-in :attr:`World.vehicles`. Contact callbacks only record events; whoever steps the world
-reads them from the return value of :meth:`World.step`.
+It knows nothing of agents, drivers or rewards. Vehicles are referred to by their index,
+in the order they were added. Every vehicle's inputs are the arrays :attr:`World.steer`
+and :attr:`World.throttle`; its state is read, for all vehicles at once, with
+:meth:`World.state` (pymunk's batch API, so the cost barely grows with traffic).
+Contact callbacks only record events; :meth:`World.step` returns them.
 
 A fresh ``pymunk.Space`` is built for every world: pymunk caches contact impulses, so a
 rebuilt space is what makes an episode replay exactly.
@@ -14,19 +16,22 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from pymunk.batch import BodyFields, Buffer, get_space_bodies, set_space_bodies
 
 from mixed_traffic.world.road import Road
-from mixed_traffic.world.vehicle import Vehicle, VehicleSpec
+from mixed_traffic.world.vehicle import SpecArrays, VehicleSpec, make_body, tyre_update
 
 VEHICLE = 1  # pymunk collision types
 EDGE = 2
 EDGE_RADIUS = 0.1  # [m] the edges are thin walls along the road, a shoulder beyond the lanes
 EDGE_OVERHANG = 200.0  # [m] the edges run on past the road's end and before its start
+_READ = BodyFields.BODY_ID | BodyFields.ANGLE | BodyFields.POSITION | BodyFields.VELOCITY
+_WRITE = BodyFields.VELOCITY | BodyFields.ANGULAR_VELOCITY | BodyFields.FORCE
 
 
 @dataclass(frozen=True)
 class Contact:
-    """A contact that began during a step: vehicle ``a`` with vehicle ``b``, or the edge."""
+    """A contact that began during a step: vehicle ``a`` with vehicle ``b`` (a < b), or the edge."""
 
     a: int
     b: int | None  # None: the road edge
@@ -37,15 +42,36 @@ class Contact:
         return self.b is None
 
 
+@dataclass(frozen=True)
+class VehicleState:
+    """Every vehicle's kinematic state, as (n,) arrays."""
+
+    x: np.ndarray  # [m]
+    y: np.ndarray  # [m]
+    heading: np.ndarray  # [rad]
+    vx: np.ndarray  # [m/s] world frame
+    vy: np.ndarray  # [m/s] world frame, the lateral speed
+    speed: np.ndarray  # [m/s] along the heading
+    length: np.ndarray  # [m]
+    width: np.ndarray  # [m]
+
+
 class World:
     def __init__(self, road: Road):
         self.road = road
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
-        self.vehicles: list[Vehicle] = []
+        self.specs: list[VehicleSpec] = []
+        self.steer = np.zeros(0)  # (n,) [rad] front-wheel angles
+        self.throttle = np.zeros(0)  # (n,) in [-1, 1]; negative brakes
         self.steps = 0
+        self._bodies: list[pymunk.Body] = []
         self._index_of: dict[pymunk.Shape, int] = {}
         self._contacts: list[Contact] = []
+        self._state: VehicleState | None = None
+        self._native_order: np.ndarray | None = None  # vehicle index of each body, pymunk's order
+        self._body_ids: np.ndarray | None = None
+        self._read, self._write = Buffer(), Buffer()
         self._add_edges()
         self.space.on_collision(VEHICLE, VEHICLE, begin=self._on_vehicles)
         self.space.on_collision(VEHICLE, EDGE, begin=self._on_edge)
@@ -58,16 +84,24 @@ class World:
             edge.friction = 0.5
             self.space.add(edge)
 
-    def add_vehicle(
-        self, spec: VehicleSpec, x: float, y: float, speed: float, heading: float = 0.0
-    ) -> int:
+    @property
+    def n_vehicles(self) -> int:
+        return len(self.specs)
+
+    def add_vehicle(self, spec: VehicleSpec, x: float, y: float, speed: float, heading: float = 0.0) -> int:
         """Put a vehicle on the road and return its index."""
-        vehicle = Vehicle(spec, x, y, speed, heading)
-        vehicle.shape.collision_type = VEHICLE
-        self.space.add(vehicle.body, vehicle.shape)
-        self._index_of[vehicle.shape] = len(self.vehicles)
-        self.vehicles.append(vehicle)
-        return len(self.vehicles) - 1
+        body, shape = make_body(spec, x, y, speed, heading)
+        shape.collision_type = VEHICLE
+        self.space.add(body, shape)
+        index = len(self.specs)
+        self._index_of[shape] = index
+        self._bodies.append(body)
+        self.specs.append(spec)
+        self.spec_arrays = SpecArrays(self.specs)
+        self.steer = np.append(self.steer, 0.0)
+        self.throttle = np.append(self.throttle, 0.0)
+        self._state = self._native_order = None
+        return index
 
     def _on_vehicles(self, arbiter: pymunk.Arbiter, space, data) -> None:
         a, b = sorted(self._index_of[s] for s in arbiter.shapes)
@@ -77,24 +111,45 @@ class World:
         shape = next(s for s in arbiter.shapes if s.collision_type == VEHICLE)
         self._contacts.append(Contact(self._index_of[shape], None, self.steps))
 
+    def state(self) -> VehicleState:
+        """The state now (read once per step, then cached)."""
+        if self._state is None:
+            self._read.clear()
+            get_space_bodies(self.space, _READ, self._read)
+            ids = np.frombuffer(self._read.int_buf(), dtype=np.int64)
+            if self._native_order is None or not np.array_equal(ids, self._body_ids):
+                self._learn_native_order(ids)
+            records = np.frombuffer(self._read.float_buf(), dtype=np.float64).reshape(-1, 5)
+            record = np.empty((self.n_vehicles, 5))
+            record[self._native_order] = records[self._is_vehicle]
+            heading, x, y, vx, vy = record.T
+            speed = vx * np.cos(heading) + vy * np.sin(heading)
+            sa = self.spec_arrays
+            self._state = VehicleState(x, y, heading, vx, vy, speed, sa.length, sa.width)
+        return self._state
+
+    def _learn_native_order(self, ids: np.ndarray) -> None:
+        """Map pymunk's body order (which includes the static body) to vehicle indices."""
+        position = {body.id: i for i, body in enumerate(self._bodies)}
+        self._is_vehicle = np.array([i in position for i in ids.tolist()], dtype=bool)
+        self._native_order = np.array([position[i] for i in ids.tolist() if i in position], dtype=np.intp)
+        self._body_ids = ids.copy()
+
     def step(self, dt: float) -> list[Contact]:
         """Advance the physics by ``dt`` seconds; return the contacts that began."""
-        for vehicle in self.vehicles:
-            vehicle.apply_tyres(dt)
+        s = self.state()
+        vx, vy, yaw_rate, fx, fy = tyre_update(s.heading, s.vx, s.vy, self.steer, self.throttle, self.spec_arrays, dt)
+        record = np.zeros((len(self._is_vehicle), 5))  # the static body's record is ignored
+        record[self._is_vehicle] = np.stack([vx, vy, yaw_rate, fx, fy], axis=1)[self._native_order]
+        self._write.set_float_buf(record.ravel())
+        set_space_bodies(self.space, _WRITE, self._write)
         self._contacts = []
         self.space.step(dt)
         self.steps += 1
+        self._state = None
         return self._contacts
 
-    def state(self) -> dict[str, np.ndarray]:
-        """Arrays over vehicles: x, y, heading, speed, lateral speed, length, width."""
-        v = self.vehicles
-        return {
-            "x": np.fromiter((a.x for a in v), float, len(v)),  # (n,) [m]
-            "y": np.fromiter((a.y for a in v), float, len(v)),  # (n,) [m]
-            "heading": np.fromiter((a.heading for a in v), float, len(v)),  # (n,) [rad]
-            "speed": np.fromiter((a.speed for a in v), float, len(v)),  # (n,) [m/s]
-            "lateral_speed": np.fromiter((a.lateral_speed for a in v), float, len(v)),
-            "length": np.fromiter((a.spec.length for a in v), float, len(v)),  # (n,) [m]
-            "width": np.fromiter((a.spec.width for a in v), float, len(v)),  # (n,) [m]
-        }
+    def corners(self, index: int) -> list[tuple[float, float]]:
+        """[m] the four corners of a vehicle's footprint, in world coordinates."""
+        body, shape = self._bodies[index], next(iter(self._bodies[index].shapes))
+        return [tuple(body.local_to_world(v)) for v in shape.get_vertices()]

@@ -38,7 +38,7 @@ def test_same_seed_gives_the_same_trajectory():
 def test_initial_observation_reads_the_paper_start():
     env = mixed_traffic.ego_env()
     observation, info = env.reset(seed=0)
-    named = dict(zip(EGO_OBS_NAMES, observation))
+    named = dict(zip(EGO_OBS_NAMES, observation, strict=True))
     assert named["d_fr"] == pytest.approx(10.0 / 100.0)  # green MV 10 m ahead in the right lane
     assert named["v_fr"] == pytest.approx(0.0)
     assert named["d_fl"] == 1.0 and named["d_rr"] == -1.0 and named["d_rl"] == -1.0  # nobody else

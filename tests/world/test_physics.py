@@ -10,30 +10,39 @@ DT = 0.1
 ROAD = Road(length=1000.0, n_lanes=2, lane_width=3.5)
 
 
-def one_vehicle(speed, lane=0, road=ROAD):
-    world = World(road)
-    index = world.add_vehicle(VehicleSpec(), 20.0, float(road.lane_center(lane)), speed)
-    vehicle = world.vehicles[index]
-    return world, vehicle, LowLevelController(vehicle, road)
+class OneVehicle:
+    """A world with one vehicle and its controller; ``drive(v_y, a_x)`` is one physics step."""
+
+    def __init__(self, speed, lane=0, road=ROAD):
+        self.world = World(road)
+        self.world.add_vehicle(VehicleSpec(), 20.0, float(road.lane_center(lane)), speed)
+        self.controller = LowLevelController(self.world)
+
+    def drive(self, v_y, a_x):
+        self.controller.apply(np.array([v_y]), np.array([a_x]), DT)
+        contacts = self.world.step(DT)
+        self.state = self.world.state()
+        return contacts
+
+    def __getattr__(self, name):  # x, y, speed, heading, vy of the vehicle
+        return float(getattr(self.world.state(), name)[0])
 
 
 @pytest.mark.parametrize("a_x", [2.0, -2.0, 0.0])
 def test_commanded_acceleration_is_tracked(a_x):
-    world, vehicle, controller = one_vehicle(10.0)
+    vehicle = OneVehicle(10.0)
     speeds = []
     for _ in range(20):
-        controller.apply(0.0, a_x, DT)
-        world.step(DT)
+        vehicle.drive(0.0, a_x)
         speeds.append(vehicle.speed)
     assert speeds[-1] == pytest.approx(10.0 + a_x * 2.0, abs=0.05)
     assert np.diff(speeds) == pytest.approx(np.full(19, a_x * DT), abs=0.02)
 
 
 def test_braking_stops_without_reversing():
-    world, vehicle, controller = one_vehicle(3.0)
+    vehicle = OneVehicle(3.0)
     for _ in range(40):
-        controller.apply(0.0, -2.0, DT)
-        world.step(DT)
+        vehicle.drive(0.0, -2.0)
         assert vehicle.speed >= 0.0
     assert vehicle.speed == pytest.approx(0.0, abs=1e-9)
 
@@ -43,13 +52,12 @@ def test_braking_stops_without_reversing():
 def test_lane_change_ends_centred_in_new_lane(speed, direction):
     start_lane = 0 if direction > 0 else 1
     target = start_lane + direction
-    world, vehicle, controller = one_vehicle(speed, lane=start_lane)
+    vehicle = OneVehicle(speed, lane=start_lane)
     centre = float(ROAD.lane_center(target))
     overshoot = 0.0
     for _ in range(100):  # 10 s: 1.8 m/s until in the new lane, then lane keeping
         v_y = 1.8 * direction if ROAD.lane_of(vehicle.y) != target else 0.0
-        controller.apply(v_y, 0.0, DT)
-        world.step(DT)
+        vehicle.drive(v_y, 0.0)
         overshoot = max(overshoot, direction * (vehicle.y - centre))
     assert overshoot < 0.5  # the lane-centring threshold d_c
     assert vehicle.y == pytest.approx(centre, abs=0.05)
@@ -58,11 +66,10 @@ def test_lane_change_ends_centred_in_new_lane(speed, direction):
 
 
 def test_lateral_command_moves_sideways_at_the_commanded_speed():
-    world, vehicle, controller = one_vehicle(12.5)
+    vehicle = OneVehicle(12.5)
     for _ in range(10):
-        controller.apply(1.8, 0.0, DT)
-        world.step(DT)
-    assert vehicle.lateral_speed == pytest.approx(1.8, abs=0.1)
+        vehicle.drive(1.8, 0.0)
+    assert vehicle.vy == pytest.approx(1.8, abs=0.1)
 
 
 def test_rear_end_contact_is_recorded():
@@ -77,11 +84,10 @@ def test_rear_end_contact_is_recorded():
 
 
 def test_edge_contact_is_recorded_as_off_road():
-    world, vehicle, controller = one_vehicle(10.0, lane=1)
+    vehicle = OneVehicle(10.0, lane=1)
     contacts = []
     for _ in range(20):
-        controller.apply(1.8, 0.0, DT)
-        contacts += world.step(DT)
+        contacts += vehicle.drive(1.8, 0.0)
     assert contacts and contacts[0].off_road and contacts[0].a == 0
 
 
@@ -92,6 +98,7 @@ def test_a_fresh_world_replays_exactly():
         world.add_vehicle(VehicleSpec(), 32.0, 2.5, 3.0, heading=0.1)
         for _ in range(30):
             world.step(DT)
-        return [tuple(v.body.position) + (v.body.angle,) for v in world.vehicles]
+        state = world.state()
+        return np.stack([state.x, state.y, state.heading, state.vx, state.vy]).tolist()
 
     assert run() == run()
