@@ -139,8 +139,16 @@ def parallel_env_stepper(scenario: str) -> Callable[[], bool]:
 
 
 HIGHWAY_ID = "highway-fast-v0"
-HIGHWAY_KEYS = ["lanes_count", "vehicles_count", "simulation_frequency", "policy_frequency",
-                "duration", "offscreen_rendering", "action", "other_vehicles_type"]
+HIGHWAY_KEYS = [
+    "lanes_count",
+    "vehicles_count",
+    "simulation_frequency",
+    "policy_frequency",
+    "duration",
+    "offscreen_rendering",
+    "action",
+    "other_vehicles_type",
+]
 
 
 def highway_env_stepper(vehicles: int) -> Callable[[], bool]:
@@ -166,8 +174,7 @@ def highway_env_stepper(vehicles: int) -> Callable[[], bool]:
         raise RuntimeError(f"highway-env ignored config keys (effective, wanted): {wrong}")
     others = [v for v in env.unwrapped.road.vehicles if v not in env.unwrapped.controlled_vehicles]
     unchecked = sum(not v.check_collisions for v in others)
-    print(f"  {HIGHWAY_ID} config: {effective}; {len(others)} other vehicles, "
-          f"{unchecked} without collision checks")
+    print(f"  {HIGHWAY_ID} config: {effective}; {len(others)} other vehicles, {unchecked} without collision checks")
     rng = np.random.default_rng(SEED)
     n = env.action_space.n
 
@@ -256,8 +263,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=5.0, help="timing budget per measurement (default 5)")
     parser.add_argument("--warmup", type=float, default=1.0, help="warm-up seconds before each measurement")
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this JSON file")
-    parser.add_argument("--profile", action="store_true",
-                        help="instead of the table, cProfile ego_env with 20 MVs for --seconds")
+    parser.add_argument(
+        "--profile", action="store_true", help="instead of the table, cProfile ego_env with 20 MVs for --seconds"
+    )
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as folder:

@@ -1,8 +1,8 @@
 """mixed-traffic: reinforcement learning among modelled human drivers.
 
-    import mixed_traffic
-    env = mixed_traffic.ego_env("paper-two-lane")          # gymnasium.Env, MVs drive themselves
-    penv = mixed_traffic.parallel_env("paper-two-lane")    # pettingzoo.ParallelEnv, MVs are agents
+import mixed_traffic
+env = mixed_traffic.ego_env("paper-two-lane")          # gymnasium.Env, MVs drive themselves
+penv = mixed_traffic.parallel_env("paper-two-lane")    # pettingzoo.ParallelEnv, MVs are agents
 """
 
 from __future__ import annotations

@@ -261,7 +261,8 @@ def _build(cls, values: dict, where: str, base=None):
         return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except TypeError:
         missing = sorted(
-            k for k, f in fields.items()
+            k
+            for k, f in fields.items()
             if k not in values and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         )
         if missing:
@@ -274,9 +275,14 @@ def _build(cls, values: dict, where: str, base=None):
 def _check(s: Scenario, source: str) -> None:
     """Physical sense: lanes exist, vehicles are on the road and do not overlap."""
     problems = []
-    for name, value in (("dt", s.dt), ("time_limit", s.time_limit), ("lateral_speed", s.lateral_speed),
-                        ("acceleration", s.acceleration), ("ego_sensing_range", s.ego_sensing_range),
-                        ("mv_sensing_range", s.mv_sensing_range)):
+    for name, value in (
+        ("dt", s.dt),
+        ("time_limit", s.time_limit),
+        ("lateral_speed", s.lateral_speed),
+        ("acceleration", s.acceleration),
+        ("ego_sensing_range", s.ego_sensing_range),
+        ("mv_sensing_range", s.mv_sensing_range),
+    ):
         if not value > 0:
             problems.append(f"{name} must be > 0, got {value}")
     if s.decision_steps < 1:

@@ -34,7 +34,8 @@ def test_help_lists_the_commands():
 def test_wheel_ships_the_builtin_scenarios(tmp_path):
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path)],
-        check=True, capture_output=True,
+        check=True,
+        capture_output=True,
     )
     (wheel,) = tmp_path.glob("mixed_traffic-*.whl")
     names = zipfile.ZipFile(wheel).namelist()

@@ -33,8 +33,20 @@ class MVObs(IntEnum):
 
 MV_OBS_SIZE = len(MVObs)
 SIDES = {  # side name -> (lane step, exists, rear gap, rear speed, front gap, front speed)
-    "left": (+1, MVObs.LEFT_EXISTS, MVObs.LEFT_REAR_GAP, MVObs.LEFT_REAR_SPEED,
-             MVObs.LEFT_FRONT_GAP, MVObs.LEFT_FRONT_SPEED),
-    "right": (-1, MVObs.RIGHT_EXISTS, MVObs.RIGHT_REAR_GAP, MVObs.RIGHT_REAR_SPEED,
-              MVObs.RIGHT_FRONT_GAP, MVObs.RIGHT_FRONT_SPEED),
+    "left": (
+        +1,
+        MVObs.LEFT_EXISTS,
+        MVObs.LEFT_REAR_GAP,
+        MVObs.LEFT_REAR_SPEED,
+        MVObs.LEFT_FRONT_GAP,
+        MVObs.LEFT_FRONT_SPEED,
+    ),
+    "right": (
+        -1,
+        MVObs.RIGHT_EXISTS,
+        MVObs.RIGHT_REAR_GAP,
+        MVObs.RIGHT_REAR_SPEED,
+        MVObs.RIGHT_FRONT_GAP,
+        MVObs.RIGHT_FRONT_SPEED,
+    ),
 }

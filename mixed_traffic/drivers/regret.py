@@ -112,9 +112,7 @@ def net_advantage(v_s, v_c, v_f, v_b, d, params: RegretParams = RegretParams()):
     """
     if all(type(a) in (float, int) for a in (v_s, v_c, v_f, v_b, d)):
         return _net_advantage_scalar(v_s, v_c, v_f, v_b, d, params)
-    v_s, v_c, v_f, v_b, d = np.broadcast_arrays(
-        *(np.asarray(a, dtype=float) for a in (v_s, v_c, v_f, v_b, d))
-    )
+    v_s, v_c, v_f, v_b, d = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (v_s, v_c, v_f, v_b, d)))
     # Would the change succeed, as the driver feels it?
     w = probability_weight(success_probability(v_c, v_f, d, params), params)
     # How much better is the faster lane if it does (clamped speeds keep this finite)?

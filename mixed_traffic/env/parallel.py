@@ -199,8 +199,9 @@ class MixedTrafficParallelEnv(ParallelEnv):
             front_gap, rel_speed = math.inf, 0.0
         lane_offset = float(state.y[0] - road.lane_center(lane))
         collision = bool(hit_by[0])
-        parts = reward_parts(collision or bool(off_road[0]), float(state.speed[0]), lane_offset,
-                             front_gap, rel_speed, s.reward)
+        parts = reward_parts(
+            collision or bool(off_road[0]), float(state.speed[0]), lane_offset, front_gap, rel_speed, s.reward
+        )
         rewards = {name: 0.0 for name in names}
         rewards[EGO] = total_reward(parts, s.reward)
 

@@ -67,8 +67,13 @@ class Renderer:
             edge = k in (0, road.n_lanes)
             start = math.floor(x0 / 6) * 6
             for x in np.arange(start, x0 + VIEW_LENGTH, 1 if edge else 6):
-                pg.draw.line(surface, COLOURS["edge" if edge else "marking"],
-                             self._to_pixels(x, y, x0), self._to_pixels(x + (1 if edge else 3), y, x0), 2)
+                pg.draw.line(
+                    surface,
+                    COLOURS["edge" if edge else "marking"],
+                    self._to_pixels(x, y, x0),
+                    self._to_pixels(x + (1 if edge else 3), y, x0),
+                    2,
+                )
         end = self._to_pixels(road.length, 0, x0)[0]
         pg.draw.line(surface, COLOURS["marking"], (end, top_left[1]), (end, self._to_pixels(0, 0, x0)[1]), 3)
         names = [None, *(mv.name for mv in self.scenario.mvs)]

@@ -28,7 +28,13 @@ def test_decision_boundary_is_near_17_3_m():
 def test_default_params_are_table_one():
     p = RegretParams()
     assert (p.sigma1, p.sigma2, p.sigma3, p.eta1, p.beta1, p.beta2, p.tau_s) == (
-        10.1795, 0.1130, 0.5108, 152.5796, 9.9170, 2.3812, 3.5193,
+        10.1795,
+        0.1130,
+        0.5108,
+        152.5796,
+        9.9170,
+        2.3812,
+        3.5193,
     )
 
 

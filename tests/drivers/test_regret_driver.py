@@ -9,8 +9,16 @@ from mixed_traffic.drivers.regret_driver import RegretDriver
 RANGE = 60.0
 
 
-def observation(speed=5.56, best=12.5, lane=0, offset=0.0, leader_gap=10.0, leader_speed=5.56,
-                left=(RANGE, 12.5, RANGE, 12.5), right=None):
+def observation(
+    speed=5.56,
+    best=12.5,
+    lane=0,
+    offset=0.0,
+    leader_gap=10.0,
+    leader_speed=5.56,
+    left=(RANGE, 12.5, RANGE, 12.5),
+    right=None,
+):
     """An MV observation; ``left``/``right``: (rear gap, rear speed, front gap, front speed) or None."""
     obs = np.zeros(MV_OBS_SIZE, dtype=np.float32)
     obs[MVObs.SPEED], obs[MVObs.BEST_SPEED], obs[MVObs.LANE], obs[MVObs.LANE_OFFSET] = speed, best, lane, offset

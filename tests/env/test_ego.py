@@ -57,8 +57,10 @@ def test_info_tells_what_happened():
     assert green["decision"] == "left" and green["e_ck"]["left"] > 0
     parts, weights = info["reward_parts"], env.scenario.reward
     assert reward == pytest.approx(
-        weights.w_s * parts["collision"] + weights.w_v * parts["speed"]
-        + weights.w_c * parts["centring"] + weights.w_h * parts["headway"]
+        weights.w_s * parts["collision"]
+        + weights.w_v * parts["speed"]
+        + weights.w_c * parts["centring"]
+        + weights.w_h * parts["headway"]
     )
 
 
