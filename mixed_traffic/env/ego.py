@@ -54,6 +54,10 @@ class EgoEnv(gym.Env):
         self._observations = observations
         return observations[EGO], rewards[EGO], terminations[EGO], truncations[EGO], infos[EGO]
 
+    def snapshot(self):
+        """The traffic as of the last reset or step; see MixedTrafficParallelEnv.snapshot."""
+        return self.parallel.snapshot()
+
     def render(self):
         return self.parallel.render()
 

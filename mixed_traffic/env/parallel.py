@@ -46,6 +46,7 @@ from mixed_traffic.drivers.regret_driver import RegretDriver, is_blocked, side_a
 from mixed_traffic.env import observe
 from mixed_traffic.env.neighbours import find_neighbours
 from mixed_traffic.env.reward import reward_parts, total_reward
+from mixed_traffic.env.snapshot import TrafficSnapshot
 from mixed_traffic.scenario import Scenario, load_scenario
 from mixed_traffic.world.world import World
 
@@ -240,7 +241,17 @@ class MixedTrafficParallelEnv(ParallelEnv):
         }
         infos.update(mv_infos)
         self._last = (state, infos)
+        self._snapshot = TrafficSnapshot(
+            tuple(names), road, state.x, state.y, state.speed, state.vy, state.length, state.width, mv_obs,
+            self.decisions * s.decision_period,
+        )
         return observations, rewards, infos
+
+    def snapshot(self) -> TrafficSnapshot:
+        """The traffic as of the last reset or step (positions, speeds, the MVs' views)."""
+        if self._last is None:
+            raise RuntimeError("call reset() before snapshot()")
+        return self._snapshot
 
     # --- rendering ---------------------------------------------------------------------
 

@@ -1,0 +1,28 @@
+"""A snapshot of the traffic after a step: what a supervisor or planner may look at.
+
+It carries the ground truth an AV's sensing system is assumed to measure (positions,
+speeds, sizes) and each MV's driver view, so that a supervisor can predict the MVs'
+decisions with the regret model. Arrays are over vehicles, the ego first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mixed_traffic.world.road import Road
+
+
+@dataclass(frozen=True)
+class TrafficSnapshot:
+    names: tuple[str, ...]  # agent names, "ego" first
+    road: Road
+    x: np.ndarray  # (n,) [m]
+    y: np.ndarray  # (n,) [m]
+    speed: np.ndarray  # (n,) [m/s] longitudinal
+    lateral_speed: np.ndarray  # (n,) [m/s] along +y
+    length: np.ndarray  # (n,) [m]
+    width: np.ndarray  # (n,) [m]
+    mv_observations: np.ndarray  # (n - 1, MV_OBS_SIZE) each MV's driver view (layout: MVObs)
+    time: float  # [s] since the episode began
