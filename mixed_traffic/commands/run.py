@@ -20,16 +20,16 @@ def episode_outcome(info: dict, truncated: bool) -> str:
 
 def run_episodes(scenario: str, episodes: int, seed: int, policy: str):
     """Play ``episodes`` episodes of the ego env with a simple policy; yield one record each."""
-    from agents.simple import CruisePolicy, RandomPolicy
+    from mixed_traffic.learner import make_learner
 
     env = mixed_traffic.ego_env(scenario)
-    ego = RandomPolicy(seed) if policy == "random" else CruisePolicy()
+    ego = make_learner(policy, env.scenario, seed=seed)
     for episode in range(episodes):
         obs, info = env.reset(seed=seed + episode)
         total, steps, terminated, truncated = 0.0, 0, False, False
         lane_changes = Counter()
         while not (terminated or truncated):
-            obs, reward, terminated, truncated, info = env.step(ego.act(obs))
+            obs, reward, terminated, truncated, info = env.step(ego.act(obs, env.snapshot()))
             total += reward
             steps += 1
             for name, mv in info["mvs"].items():

@@ -1,0 +1,221 @@
+"""The safety supervisor (SPEC §3, paper §IV-B): it vetoes ego actions that the regret
+model predicts to end too close to a human driver.
+
+At each decision, for a :class:`~mixed_traffic.env.snapshot.TrafficSnapshot`:
+
+1. **Predict each MV's decision** with the regret model: an MV already moving sideways
+   goes on doing so; a blocked MV whose ``e_ck`` is positive on a side starts a lane
+   change there; any other MV keeps its lane. MVs keep their current speed.
+2. **Project** the MVs and the ego, for each of the 9 actions, over ``t_pred`` with Euler
+   steps of ``dt``: ``v_x += a_x dt; x += v_x dt; y += v_y dt`` (speeds never below 0).
+3. **Label** an action unsafe if at some projected instant the ego and an MV share a lane
+   with a longitudinal gap (bumper to bumper) below ``d_s``, or the ego leaves the road.
+   We read "share a lane" as the paper's own start requires (SPEC §3) and count only the
+   conflicts the ego can avoid: an MV ahead of or alongside the ego, or an MV in a lane
+   the ego is moving into. A follower in the ego's own lane is not the ego's to avoid (braking for
+   it would only make things worse). With ``braking_margin`` (the default) the gap to an
+   MV ahead must also leave room to brake to its speed, ``d_s + closing^2 / (2 a_x)``:
+   the paper's 0.7 s horizon alone cannot stop an ego closing faster than
+   ``sqrt(2 a_x d_s)`` (8.5 m/s with the paper's numbers) before it hits the MV.
+4. **Replace** an unsafe action: a lane change or an off-road action becomes lane keeping
+   (same longitudinal part); an acceleration becomes deceleration; anything else, or a
+   replacement that is still unsafe, becomes "keep lane and decelerate".
+
+All 9 actions are judged in one vectorised pass, so :meth:`SafetySupervisor.safe_actions`
+is as cheap as judging one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mixed_traffic.actions import ACCELERATE, BRAKE, KEEP, N_ACTIONS, action_index, split
+from mixed_traffic.drivers.regret import RegretParams
+from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
+from mixed_traffic.env.snapshot import TrafficSnapshot
+from mixed_traffic.scenario import Scenario
+
+CHANGING_SPEED = 0.3  # [m/s] an MV moving sideways faster than this is changing lanes
+SAFE_FALLBACK = action_index(KEEP, BRAKE)  # keep lane and decelerate
+_LATERAL = np.array([split(a)[0] - 1 for a in range(N_ACTIONS)], dtype=float)  # -1, 0, +1 per action
+_LONGITUDINAL = np.array([split(a)[1] - 1 for a in range(N_ACTIONS)], dtype=float)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the supervisor made of one ego action."""
+
+    action: int  # the action asked for
+    unsafe: bool
+    replacement: int  # the action to send to the env (== action when safe)
+    reason: str | None  # "off-road", "mv-lane-change", "ego-lane-change", "following" or None
+    mv: str | None  # the MV in conflict, if any
+    still_unsafe: bool = False  # even the replacement was judged unsafe
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """The supervisor's view of all 9 actions in one state."""
+
+    unsafe: np.ndarray  # (9,) bool
+    off_road: np.ndarray  # (9,) bool
+    conflict: np.ndarray  # (9, m, K) bool: action, nearby MV, projected instant
+    near: np.ndarray  # (m,) indices (among the MVs) of the MVs that were checked
+    mv_lateral_speed: np.ndarray  # (n_mv,) [m/s] predicted lateral speeds (0 for MVs not checked)
+    names: tuple[str, ...]
+
+    def why(self, action: int) -> tuple[str | None, str | None]:
+        """(reason, MV name) for an action: reason is "off-road", "mv-lane-change",
+        "ego-lane-change", "following", or None when the action is safe."""
+        if self.off_road[action]:
+            return "off-road", None
+        if not self.unsafe[action]:
+            return None, None
+        m = int(self.near[np.argmax(self.conflict[action].any(axis=1))])
+        if self.mv_lateral_speed[m] != 0.0:
+            return "mv-lane-change", self.names[m + 1]
+        return ("ego-lane-change" if _LATERAL[action] != 0.0 else "following"), self.names[m + 1]
+
+
+class SafetySupervisor:
+    """Vetoes and replaces unsafe ego actions; see the module docstring.
+
+    ``params`` are the regret parameters it assumes for every MV (the paper: all
+    drivers are the same, Table I); ``t_pred`` [s], ``d_s`` [m] and ``dt`` [s] the
+    prediction; ``lateral_speed`` [m/s] and ``acceleration`` [m/s^2] the actions'.
+    """
+
+    def __init__(
+        self,
+        t_pred: float = 0.7,
+        d_s: float = 18.0,
+        dt: float = 0.1,
+        lateral_speed: float = 1.8,
+        acceleration: float = 2.0,
+        params: RegretParams = RegretParams(),
+        mv_sensing_range: float = 60.0,
+        braking_margin: bool = True,
+    ):
+        if not (t_pred > 0 and dt > 0 and d_s >= 0):
+            raise ValueError(f"need t_pred > 0, dt > 0 and d_s >= 0; got t_pred={t_pred}, dt={dt}, d_s={d_s}")
+        self.t_pred, self.d_s, self.dt = t_pred, d_s, dt
+        self.lateral_speed, self.acceleration = lateral_speed, acceleration
+        self.params = params
+        self.mv_sensing_range = mv_sensing_range
+        self.braking_margin = braking_margin
+        steps = max(1, int(round(t_pred / dt)))
+        self._k = np.arange(1, steps + 1, dtype=float)  # (K,) projected instants
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, **overrides) -> SafetySupervisor:
+        """The scenario's horizon, threshold and action sizes; ``overrides`` replace any of them."""
+        settings = dict(
+            t_pred=scenario.safety.t_pred,
+            d_s=scenario.safety.d_s,
+            dt=scenario.dt,
+            lateral_speed=scenario.lateral_speed,
+            acceleration=scenario.acceleration,
+            mv_sensing_range=scenario.mv_sensing_range,
+        )
+        settings.update(overrides)
+        return cls(**settings)
+
+    # --- prediction --------------------------------------------------------------------
+
+    def predict_mv_lateral_speeds(self, snapshot: TrafficSnapshot, mvs=None) -> np.ndarray:
+        """[m/s] the lateral speed over the horizon of each MV in ``mvs`` (indices among
+        the MVs; all by default), from the regret model."""
+        mvs = np.arange(len(snapshot.x) - 1) if mvs is None else mvs
+        predicted = np.zeros(len(mvs))
+        for n, m in enumerate(mvs):
+            current = snapshot.lateral_speed[m + 1]
+            if abs(current) > CHANGING_SPEED:
+                predicted[n] = np.sign(current) * self.lateral_speed
+                continue
+            obs = snapshot.mv_observations[m]
+            if not is_blocked(obs, self.mv_sensing_range):
+                continue
+            advantages = side_advantages(obs, self.params, self.mv_sensing_range)
+            side = max(advantages, key=advantages.get, default=None)
+            if side is not None and advantages[side] > 0.0:
+                predicted[n] = self.lateral_speed if side == "left" else -self.lateral_speed
+        return predicted
+
+    def judge(self, snapshot: TrafficSnapshot) -> Judgement:
+        """Judge all 9 ego actions in ``snapshot``."""
+        road, k, dt = snapshot.road, self._k, self.dt
+        horizon = k[-1] * dt  # [s]
+        # Only MVs that could come within d_s over the horizon matter.
+        closing = np.abs(snapshot.speed - snapshot.speed[0]) + self.acceleration * horizon  # [m/s] at most
+        reach = self.d_s + snapshot.length.max() + closing * horizon
+        if self.braking_margin:
+            reach = reach + closing**2 / (2 * self.acceleration)
+        near = np.flatnonzero(np.abs(snapshot.x[1:] - snapshot.x[0]) < reach[1:])
+        mv_vy = np.zeros(len(snapshot.x) - 1)
+        mv_vy[near] = self.predict_mv_lateral_speeds(snapshot, near)
+        # Ego, per action: (9, K). Speeds never drop below 0.
+        v0, x0, y0, w0 = snapshot.speed[0], snapshot.x[0], snapshot.y[0], snapshot.width[0]
+        v = np.maximum(v0 + (_LONGITUDINAL * self.acceleration)[:, None] * k, 0.0)
+        ego_x = x0 + np.cumsum(v, axis=1) * dt
+        ego_y = y0 + (_LATERAL * self.lateral_speed)[:, None] * (k * dt)
+        half = w0 / 2
+        off_road = ((ego_y - half < -road.shoulder) | (ego_y + half > road.width + road.shoulder)).any(axis=1)
+        conflict = np.zeros((N_ACTIONS, len(near), len(k)), dtype=bool)
+        if len(near):
+            # MVs at constant speed: (m, K).
+            i = near + 1
+            mv_x = snapshot.x[i, None] + np.maximum(snapshot.speed[i], 0.0)[:, None] * (k * dt)
+            mv_y = snapshot.y[i, None] + mv_vy[near, None] * (k * dt)
+            # Lanes occupied, as ranges [lo, hi) of lane indices: (.., K); sharing one = ranges overlap.
+            ego_lo, ego_hi = _lane_band(ego_y, w0, road)
+            now_lo, now_hi = _lane_band(np.array([y0]), w0, road)
+            mv_lo, mv_hi = _lane_band(mv_y, snapshot.width[i, None], road)
+            overlap = np.minimum(ego_hi[:, None], mv_hi[None]) > np.maximum(ego_lo[:, None], mv_lo[None])
+            # The ego enters a lane it is not in now, and the MV is in that lane.
+            entering = overlap & (
+                (np.minimum(ego_hi[:, None], mv_hi[None]) > now_hi[0])
+                | (np.maximum(ego_lo[:, None], mv_lo[None]) < now_lo[0])
+            )
+            gap = np.abs(mv_x[None] - ego_x[:, None]) - (snapshot.length[0] + snapshot.length[i])[None, :, None] / 2
+            ahead = mv_x[None] > ego_x[:, None]
+            ahead_or_alongside = ahead | (gap < 0.0)
+            threshold = self.d_s
+            if self.braking_margin:  # the ego must still be able to brake to the speed of an MV ahead
+                closing = np.maximum(v[:, None, :] - np.maximum(snapshot.speed[i], 0.0)[None, :, None], 0.0)
+                threshold = self.d_s + np.where(ahead, closing**2 / (2 * self.acceleration), 0.0)
+            conflict = ((overlap & ahead_or_alongside) | entering) & (gap < threshold)
+        unsafe = off_road | conflict.any(axis=(1, 2))
+        return Judgement(unsafe, off_road, conflict, near, mv_vy, snapshot.names)
+
+    # --- decisions ---------------------------------------------------------------------
+
+    def safe_actions(self, snapshot: TrafficSnapshot) -> np.ndarray:
+        """(9,) bool, True where the action is judged safe."""
+        return ~self.judge(snapshot).unsafe
+
+    def check(self, action: int, snapshot: TrafficSnapshot, judgement: Judgement | None = None) -> Verdict:
+        """Judge ``action`` and give its replacement by the rules of SPEC §3."""
+        if not 0 <= int(action) < N_ACTIONS:
+            raise ValueError(f"action must be an int in 0..{N_ACTIONS - 1}, got {action!r}")
+        j = self.judge(snapshot) if judgement is None else judgement
+        action = int(action)
+        if not j.unsafe[action]:
+            return Verdict(action, False, action, None, None)
+        lateral, longitudinal = split(action)
+        if j.off_road[action] or lateral != KEEP:
+            candidate = action_index(KEEP, longitudinal)
+        elif longitudinal == ACCELERATE:
+            candidate = action_index(lateral, BRAKE)
+        else:
+            candidate = SAFE_FALLBACK
+        if j.unsafe[candidate]:
+            candidate = SAFE_FALLBACK
+        reason, mv = j.why(action)
+        return Verdict(action, True, candidate, reason, mv, bool(j.unsafe[candidate]))
+
+
+def _lane_band(y: np.ndarray, width, road) -> tuple[np.ndarray, np.ndarray]:
+    """The lanes a footprint overlaps, as integer ranges [lo, hi) (as in neighbours.occupancy)."""
+    return np.floor((y - width / 2) / road.lane_width), np.ceil((y + width / 2) / road.lane_width)

@@ -1,0 +1,284 @@
+"""Training an ego learner: epochs (episodes), records written as they go, resumable checkpoints.
+
+A run folder holds:
+
+| file            | what                                                                        |
+|-----------------|-----------------------------------------------------------------------------|
+| ``run.json``    | what was asked: agent, scenario, seed, epochs, options                       |
+| ``epochs.jsonl``| one JSON line per training epoch, appended as each ends                      |
+| ``evals.jsonl`` | one JSON line per greedy evaluation episode (every ``eval_every`` epochs)    |
+| ``checkpoint.pt``| everything needed to resume, rewritten atomically after every epoch        |
+| ``model.pt``    | the final weights only (small: what a submission ships)                      |
+| ``summary.json``| the run's figures, written at the end                                       |
+
+A run killed at any moment resumes with ``resume=True`` from its last checkpoint: the
+record files are cut back to what the checkpoint had seen, so no completed epoch's
+record is lost and none is written twice. Checkpoints hold tensors and plain values
+only and load with ``torch.load(weights_only=True)``.
+
+Seeds: training epoch ``e`` of seed ``s`` resets the env with ``s * 100_000 + e``;
+evaluation episodes use ``EVAL_SEED_BASE + s * 1_000 + i`` (never a training seed).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mixed_traffic
+from mixed_traffic.learner import Learner, Transition, atomic_write, make_learner, read_checkpoint
+
+EVAL_SEED_BASE = 1_000_000_000
+TRAIN_SEED_STRIDE = 100_000
+log = logging.getLogger(__name__)
+
+
+class RunError(RuntimeError):
+    """A run folder that cannot be used as asked (exists already, nothing to resume, other run)."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    agent: str
+    scenario: str = "paper-two-lane"
+    epochs: int = 1500
+    seed: int = 0
+    eval_every: int = 50  # epochs between greedy evaluations
+    eval_episodes: int = 3
+    device: str = "cpu"
+    options: dict = field(default_factory=dict)  # passed to the learner
+
+
+def train_seed(seed: int, epoch: int) -> int:
+    return seed * TRAIN_SEED_STRIDE + epoch
+
+
+def eval_seed(seed: int, episode: int) -> int:
+    return EVAL_SEED_BASE + seed * 1_000 + episode
+
+
+def outcome_of(info: dict, truncated: bool) -> str:
+    if info["collision"]:
+        return "collision"
+    if info["off_road"]:
+        return "off-road"
+    if info["reached_end"]:
+        return "reached-end"
+    return "time-limit" if truncated else "running"
+
+
+def play_episode(env, learner: Learner, seed: int, explore: bool) -> dict[str, Any]:
+    """One episode; while exploring the learner observes and updates after every decision."""
+    observation, info = env.reset(seed=seed)
+    total, steps, speeds = 0.0, 0, 0.0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = learner.act(observation, env.snapshot(), explore=explore)
+        next_observation, reward, terminated, truncated, info = env.step(action)
+        if explore:
+            learner.observe(Transition(observation, action, reward, next_observation, terminated))
+            learner.update()
+        observation = next_observation
+        total += reward
+        speeds += info["speed"]
+        steps += 1
+    return {
+        "return": round(total, 6),
+        "steps": steps,
+        "outcome": outcome_of(info, truncated),
+        "collision": info["collision"],
+        "collided_with": info["collided_with"],
+        "off_road": info["off_road"],
+        "progress": round(info["progress"], 6),
+        "mean_speed": round(speeds / max(steps, 1), 6),
+        "final_speed": round(info["speed"], 6),
+    }
+
+
+class Run:
+    """One training run in one folder."""
+
+    def __init__(self, folder: str | os.PathLike, config: RunConfig, resume: bool = False, progress: bool = False):
+        self.folder = Path(folder)
+        self.config = config
+        self.progress = progress
+        self.checkpoint = self.folder / "checkpoint.pt"
+        self.env = mixed_traffic.ego_env(config.scenario)
+        self.eval_env = mixed_traffic.ego_env(config.scenario)
+        self.learner = make_learner(
+            config.agent, self.env.scenario, seed=config.seed, device=config.device, **config.options
+        )
+        self.loop = {
+            "epochs_done": 0,
+            "offsets": {"epochs.jsonl": 0, "evals.jsonl": 0},
+            "wall_seconds": 0.0,
+            "collisions": 0,
+            "off_roads": 0,
+            "last_eval_return": None,
+        }
+        if resume:
+            self._resume()
+        else:
+            self._start()
+
+    def _start(self) -> None:
+        if self.checkpoint.exists() or (self.folder / "epochs.jsonl").exists():
+            raise RunError(f"{self.folder} already holds a run; resume it with --resume or choose another --out")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        write_json(self.folder / "run.json", asdict(self.config))
+
+    def _resume(self) -> None:
+        if not self.checkpoint.exists():
+            raise RunError(f"nothing to resume in {self.folder}: no checkpoint.pt (start without --resume)")
+        asked = json.loads((self.folder / "run.json").read_text())
+        for key in ("agent", "scenario", "seed"):
+            if asked.get(key) != getattr(self.config, key):
+                raise RunError(
+                    f"{self.folder} holds a run with {key} = {asked.get(key)!r}, not {getattr(self.config, key)!r}"
+                )
+        saved = read_checkpoint(self.checkpoint)
+        self.learner.load_state_dict(saved["learner"])
+        self.loop = saved["loop"]
+        for name, size in self.loop["offsets"].items():  # drop what the checkpoint had not seen
+            path = self.folder / name
+            if path.exists() and path.stat().st_size > size:
+                with open(path, "r+b") as handle:
+                    handle.truncate(size)
+        write_json(self.folder / "run.json", asdict(self.config))
+        log.info("resuming %s at epoch %d", self.folder, self.loop["epochs_done"])
+
+    def _append(self, name: str, records: list[dict]) -> None:
+        path = self.folder / name
+        with open(path, "a", encoding="utf-8") as handle:
+            for record in records:
+                handle.write(json.dumps(record) + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+        self.loop["offsets"][name] = path.stat().st_size
+
+    def _save_checkpoint(self) -> None:
+        import torch
+
+        state = {"learner": self.learner.state_dict(full=True), "loop": self.loop}
+        atomic_write(self.checkpoint, lambda handle: torch.save(state, handle))
+
+    def evaluate(self, epoch: int) -> list[dict]:
+        records = []
+        for i in range(self.config.eval_episodes):
+            seed = eval_seed(self.config.seed, i)
+            record = {
+                "epoch": epoch,
+                "episode": i,
+                "seed": seed,
+                **play_episode(self.eval_env, self.learner, seed, False),
+            }
+            records.append(record)
+        return records
+
+    def run(self) -> dict:
+        cfg = self.config
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(
+                total=cfg.epochs,
+                initial=self.loop["epochs_done"],
+                desc=f"{cfg.agent} seed {cfg.seed}",
+                unit="epoch",
+                dynamic_ncols=True,
+            )
+        try:
+            while self.loop["epochs_done"] < cfg.epochs:
+                self._one_epoch(bar)
+        finally:
+            if bar is not None:
+                bar.close()
+        return self._finish()
+
+    def _one_epoch(self, bar) -> None:
+        cfg, loop = self.config, self.loop
+        epoch = loop["epochs_done"]
+        started = time.perf_counter()
+        self.learner.begin_epoch(epoch)
+        seed = train_seed(cfg.seed, epoch)
+        record = {"epoch": epoch, "seed": seed, **play_episode(self.env, self.learner, seed, True)}
+        record.update(self.learner.epoch_stats())
+        record.setdefault("interventions", 0)
+        evals = self.evaluate(epoch) if (epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs else []
+        seconds = time.perf_counter() - started
+        loop["wall_seconds"] += seconds
+        record["seconds"] = round(seconds, 4)
+        record["wall_time"] = round(loop["wall_seconds"], 3)
+        loop["collisions"] += int(record["collision"])
+        loop["off_roads"] += int(record["off_road"])
+        self._append("epochs.jsonl", [record])
+        if evals:
+            self._append("evals.jsonl", evals)
+            loop["last_eval_return"] = sum(e["return"] for e in evals) / len(evals)
+        loop["epochs_done"] = epoch + 1
+        self._save_checkpoint()
+        if bar is not None:
+            bar.set_postfix(
+                collisions=loop["collisions"],
+                ret=f"{record['return']:.0f}",
+                eps=f"{record.get('epsilon', 0):.2f}",
+                refresh=False,
+            )
+            bar.update(1)
+
+    def _finish(self) -> dict:
+        cfg, loop = self.config, self.loop
+        self.learner.save(self.folder / "model.pt", full=False)
+        summary = {
+            "agent": cfg.agent,
+            "scenario": cfg.scenario,
+            "seed": cfg.seed,
+            "epochs": loop["epochs_done"],
+            "training_collisions": loop["collisions"],
+            "collision_ratio": loop["collisions"] / max(loop["epochs_done"], 1),
+            "training_off_roads": loop["off_roads"],
+            "off_road_ratio": loop["off_roads"] / max(loop["epochs_done"], 1),
+            "final_eval_return": loop["last_eval_return"],
+            "wall_seconds": round(loop["wall_seconds"], 3),
+            "device": cfg.device,
+            "version": mixed_traffic.__version__,
+        }
+        write_json(self.folder / "summary.json", summary)
+        return summary
+
+
+def train(
+    folder,
+    agent: str,
+    scenario: str = "paper-two-lane",
+    epochs: int = 1500,
+    seed: int = 0,
+    resume: bool = False,
+    progress: bool = False,
+    **settings,
+) -> dict:
+    """Train ``agent`` and return its summary; see the module docstring for the folder."""
+    config = RunConfig(agent=agent, scenario=scenario, epochs=epochs, seed=seed, **settings)
+    return Run(folder, config, resume=resume, progress=progress).run()
+
+
+def write_json(path: Path, data) -> None:
+    atomic_write(path, lambda handle: handle.write((json.dumps(data, indent=2) + "\n").encode()))
+
+
+def read_jsonl(path: str | os.PathLike) -> list[dict]:
+    """The records of a JSON-lines file; a partly written last line (a killed run) is skipped."""
+    records = []
+    with open(path, encoding="utf-8") as handle:
+        for line in handle:
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    return records
