@@ -1,0 +1,92 @@
+"""``mixed-traffic train``, ``reproduce`` and ``plot``: the baselines, the paper's results, figures."""
+
+from __future__ import annotations
+
+import json
+
+from mixed_traffic.cli import CommandError
+
+
+def cmd_train(args) -> int:
+    import torch
+
+    from mixed_traffic.learner import CheckpointError, learner_names
+    from mixed_traffic.training import RunError, train
+
+    if args.agent not in learner_names():
+        raise CommandError(f"unknown agent {args.agent!r}; installed learners: {', '.join(learner_names())}")
+    torch.set_num_threads(args.threads)
+    try:
+        summary = train(
+            args.out,
+            args.agent,
+            scenario=args.scenario,
+            epochs=args.epochs,
+            seed=args.seed,
+            resume=args.resume,
+            progress=not args.no_progress,
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            device=args.device,
+        )
+    except (RunError, CheckpointError) as error:
+        raise CommandError(str(error)) from None
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from mixed_traffic.reproduce import Plan, reproduce, table_markdown
+
+    plan = Plan.quick() if args.quick else Plan()
+    overrides = {k: v for k, v in (("epochs", args.epochs), ("seeds", tuple(args.seeds) if args.seeds else None)) if v}
+    if overrides:
+        plan = Plan(**{**plan.__dict__, **overrides})
+        if "epochs" in overrides and not args.quick:  # keep the paper's schedule in proportion: 1000 of 1500
+            plan = Plan(**{**plan.__dict__, "epsilon_decay_epochs": max(1, round(plan.epochs * 2 / 3))})
+    table = reproduce(args.out, plan, workers=args.workers, progress=not args.no_progress)
+    print(table_markdown(table))
+    print(f"figures: {args.out}/fig5_training_return.png, {args.out}/fig6_eval_return.png")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from mixed_traffic.plots import plot_runs
+
+    try:
+        written = plot_runs(args.folders, args.out or args.folders[0])
+    except FileNotFoundError as error:
+        raise CommandError(str(error)) from None
+    for path in written:
+        print(path)
+    return 0
+
+
+def register(commands) -> None:
+    train = commands.add_parser("train", help="train an ego learner (ddqn = ConvRL, safe-ddqn = SafeRL)")
+    train.add_argument("--agent", required=True, help="a registered learner: safe-ddqn, ddqn, ...")
+    train.add_argument("--scenario", default="paper-two-lane", help="built-in name or .toml path")
+    train.add_argument("--epochs", type=int, default=1500, help="training epochs, one episode each (default: 1500)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--out", required=True, help="the run folder (records, checkpoints, summary.json)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    train.add_argument("--eval-every", type=int, default=50, help="epochs between greedy evaluations")
+    train.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
+    train.add_argument("--device", default="cpu", help="cpu (default), cuda, or auto (cuda when available)")
+    train.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.set_defaults(func=cmd_train)
+
+    reproduce = commands.add_parser("reproduce", help="train SafeRL and ConvRL over seeds: Table IV, Fig. 5 and 6")
+    reproduce.add_argument("--out", required=True, help="folder for the runs, table4.md/json and the figures")
+    reproduce.add_argument("--epochs", type=int, help="epochs per run (default: 1500, --quick: 120)")
+    reproduce.add_argument("--seeds", type=int, nargs="+", help="seeds (default: 0 1 2, --quick: 0)")
+    reproduce.add_argument("--quick", action="store_true", help="a short version that finishes in a few minutes")
+    reproduce.add_argument("--workers", type=int, help="parallel training processes (default: the CPU count)")
+    reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
+    reproduce.set_defaults(func=cmd_reproduce)
+
+    plot = commands.add_parser("plot", help="Fig. 5 and Fig. 6 from existing run folders")
+    plot.add_argument("folders", nargs="+", help="run folders, or folders holding them (a reproduce --out)")
+    plot.add_argument("--out", help="where to write the PNGs (default: the first folder)")
+    plot.set_defaults(func=cmd_plot)

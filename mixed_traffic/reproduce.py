@@ -1,0 +1,159 @@
+"""Reproducing the paper's results: SafeRL and ConvRL trained side by side over seeds.
+
+``reproduce(out)`` trains every (agent, seed) in ``out/AGENT/seed-S/`` (in parallel
+processes, one torch thread each), resuming runs that were interrupted and skipping
+finished ones, then writes ``table4.json``, ``table4.md`` and the two figures.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mixed_traffic.training import read_jsonl, train, write_json
+
+AGENTS = ("safe-ddqn", "ddqn")
+PAPER_TABLE_IV = {"safe-ddqn": {"collisions": 0, "ratio": 0.0}, "ddqn": {"collisions": 129, "ratio": 0.086}}
+PAPER_EPOCHS = 1500
+PAPER_EPSILON_DECAY = 1000
+
+
+@dataclass(frozen=True)
+class Plan:
+    epochs: int = PAPER_EPOCHS
+    seeds: tuple[int, ...] = (0, 1, 2)
+    scenario: str = "paper-two-lane"
+    eval_every: int = 50
+    eval_episodes: int = 3
+    epsilon_decay_epochs: int = PAPER_EPSILON_DECAY
+
+    @classmethod
+    def quick(cls) -> Plan:
+        """A few minutes on 2 cores: one seed, the paper's schedule shrunk to 120 epochs."""
+        return cls(epochs=120, seeds=(0,), eval_every=10, eval_episodes=1, epsilon_decay_epochs=80)
+
+
+def _train_one(folder: str, agent: str, seed: int, plan: Plan) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    folder_path = Path(folder)
+    if (folder_path / "summary.json").is_file():
+        summary = json.loads((folder_path / "summary.json").read_text())
+        if summary.get("epochs") >= plan.epochs:
+            return summary
+    resume = (folder_path / "checkpoint.pt").is_file()
+    return train(
+        folder,
+        agent,
+        scenario=plan.scenario,
+        epochs=plan.epochs,
+        seed=seed,
+        resume=resume,
+        eval_every=plan.eval_every,
+        eval_episodes=plan.eval_episodes,
+        options={"epsilon_decay_epochs": plan.epsilon_decay_epochs},
+    )
+
+
+def run_folder(out: Path, agent: str, seed: int) -> Path:
+    return out / agent / f"seed-{seed}"
+
+
+def reproduce(out: str | os.PathLike, plan: Plan = Plan(), workers: int | None = None, progress: bool = False) -> dict:
+    """Train both agents on every seed; return the table (also written to ``out``)."""
+    out = Path(out)
+    jobs = [(agent, seed) for seed in plan.seeds for agent in AGENTS]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    summaries = {}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(_train_one, str(run_folder(out, a, s)), a, s, plan): (a, s) for a, s in jobs}
+        bar = _ProgressBar(out, jobs, plan.epochs) if progress else None
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=2.0, return_when=FIRST_COMPLETED)
+            for future in done:
+                summaries[futures[future]] = future.result()
+            if bar is not None:
+                bar.refresh()
+        if bar is not None:
+            bar.close()
+    table = table_iv(summaries, plan)
+    write_json(out / "table4.json", table)
+    (out / "table4.md").write_text(table_markdown(table))
+    from mixed_traffic.plots import plot_runs
+
+    plot_runs([out], out)
+    return table
+
+
+class _ProgressBar:
+    """Epochs done over all runs, with live training collisions per agent, read from the run folders."""
+
+    def __init__(self, out: Path, jobs, epochs: int):
+        from tqdm import tqdm
+
+        self.out, self.jobs = out, jobs
+        self.bar = tqdm(total=epochs * len(jobs), unit="epoch", desc="reproduce", dynamic_ncols=True)
+
+    def refresh(self) -> None:
+        done, collisions = 0, {}
+        for agent, seed in self.jobs:
+            path = run_folder(self.out, agent, seed) / "epochs.jsonl"
+            records = read_jsonl(path) if path.is_file() else []
+            done += len(records)
+            collisions[agent] = collisions.get(agent, 0) + sum(r["collision"] for r in records)
+        self.bar.set_postfix({f"{a} collisions": c for a, c in collisions.items()}, refresh=False)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        self.refresh()
+        self.bar.close()
+
+
+def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan) -> dict:
+    """Collision counts and ratios per agent (mean, min, max over seeds), beside the paper's."""
+    table = {"epochs": plan.epochs, "seeds": list(plan.seeds), "scenario": plan.scenario, "agents": {}}
+    for agent in AGENTS:
+        runs = [summaries[(agent, s)] for s in plan.seeds if (agent, s) in summaries]
+        collisions = np.array([r["training_collisions"] for r in runs], dtype=float)
+        ratios = np.array([r["collision_ratio"] for r in runs], dtype=float)
+        off_road = np.array([r.get("off_road_ratio", 0.0) for r in runs], dtype=float)
+        final = np.array([r["final_eval_return"] for r in runs], dtype=float)
+        table["agents"][agent] = {
+            "paper_collisions": PAPER_TABLE_IV[agent]["collisions"],
+            "paper_ratio": PAPER_TABLE_IV[agent]["ratio"],
+            "collisions_per_seed": collisions.astype(int).tolist(),
+            "collisions_mean": float(collisions.mean()),
+            "collision_ratio_mean": float(ratios.mean()),
+            "collision_ratio_min": float(ratios.min()),
+            "collision_ratio_max": float(ratios.max()),
+            "off_road_ratio_mean": float(off_road.mean()),
+            "final_eval_return_mean": float(final.mean()),
+            "final_eval_return_per_seed": final.tolist(),
+            "wall_seconds_per_seed": [r["wall_seconds"] for r in runs],
+        }
+    return table
+
+
+def table_markdown(table: dict) -> str:
+    lines = [
+        f"Training collisions over {table['epochs']} epochs on {table['scenario']}, seeds {table['seeds']}.",
+        "",
+        "| agent | paper: collisions | paper: ratio | ours: collisions per seed | ours: ratio, mean (min-max) "
+        "| ours: off-road ratio | final eval return |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for agent, row in table["agents"].items():
+        lines.append(
+            f"| {agent} | {row['paper_collisions']} | {row['paper_ratio']:.1%} | "
+            f"{', '.join(map(str, row['collisions_per_seed']))} | {row['collision_ratio_mean']:.1%} "
+            f"({row['collision_ratio_min']:.1%}-{row['collision_ratio_max']:.1%}) | {row['off_road_ratio_mean']:.1%} | "
+            f"{row['final_eval_return_mean']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,125 @@
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+import mixed_traffic
+from agents.ddqn import DDQN, SafeDDQN, double_dqn_targets
+from mixed_traffic.learner import CheckpointError, Transition, make_learner
+
+
+def linear(weight, bias):
+    layer = nn.Linear(len(weight[0]), len(weight))
+    with torch.no_grad():
+        layer.weight.copy_(torch.tensor(weight, dtype=torch.float32))
+        layer.bias.copy_(torch.tensor(bias, dtype=torch.float32))
+    return layer
+
+
+def test_double_dqn_target_matches_a_hand_computed_batch():
+    online = linear([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]], [0.0, 0.0, 0.0])
+    target = linear([[2.0, 0.0], [0.0, -1.0], [1.0, 1.0]], [0.0, 0.0, 1.0])
+    next_obs = torch.tensor([[3.0, 1.0], [1.0, 4.0], [2.0, 2.0]])
+    reward = torch.tensor([1.0, -1.0, 0.5])
+    terminal = torch.tensor([0.0, 0.0, 1.0])
+    # online Q(s'): [3, 1, 2] -> a*=0; [1, 4, 2.5] -> a*=1; (terminal row ignored)
+    # target Q(s', a*): 2*3 = 6; -4
+    expected = torch.tensor([1.0 + 0.9 * 6.0, -1.0 + 0.9 * -4.0, 0.5])
+    got = double_dqn_targets(online, target, reward, next_obs, terminal, gamma=0.9)
+    assert torch.allclose(got, expected)
+    # plain DQN would have taken max_a Q_target: 6 for row 0 and 4 (a = 2: 1*1 + 4 + 1 = 6) for row 1
+    assert got[1] != pytest.approx(-1.0 + 0.9 * 6.0)
+
+
+def test_epsilon_anneals_linearly_over_1000_epochs_then_stays():
+    learner = DDQN(mixed_traffic.load_scenario("paper-two-lane"))
+    for epoch, expected in ((0, 1.0), (500, 0.525), (1000, 0.05), (1400, 0.05)):
+        learner.begin_epoch(epoch)
+        assert learner.epsilon == pytest.approx(expected)
+
+
+def test_paper_architecture_and_hyperparameters():
+    learner = make_learner("ddqn", mixed_traffic.load_scenario("paper-two-lane"))
+    layers = [m for m in learner.online if isinstance(m, nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in layers] == [(12, 64), (64, 64), (64, 9)]
+    c = learner.config
+    assert (c.learning_rate, c.batch_size, c.gamma) == (1e-4, 256, 0.99)
+
+
+def transitions(n, seed=0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        yield Transition(
+            rng.uniform(-1, 1, 12).astype(np.float32),
+            int(rng.integers(9)),
+            float(rng.normal()),
+            rng.uniform(-1, 1, 12).astype(np.float32),
+            bool(rng.random() < 0.1),
+        )
+
+
+def trained(seed, updates=20):
+    learner = DDQN(mixed_traffic.load_scenario("paper-two-lane"), seed=seed, learning_starts=64, batch_size=64)
+    for t in transitions(200):
+        learner.observe(t)
+    for _ in range(updates):
+        learner.update()
+    return learner
+
+
+def test_same_seed_gives_the_same_weights_on_the_cpu():
+    a, b, c = trained(1), trained(1), trained(2)
+    for pa, pb, pc in zip(a.online.parameters(), b.online.parameters(), c.online.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+    assert not all(torch.equal(pa, pc) for pa, pc in zip(a.online.parameters(), c.online.parameters(), strict=True))
+
+
+def test_updates_reduce_the_loss_on_a_fixed_batch():
+    learner = trained(0, updates=0)
+    first = learner.update()["loss"]
+    for _ in range(300):
+        last = learner.update()["loss"]
+    assert last < first
+
+
+def test_checkpoint_roundtrip_and_clear_errors(tmp_path):
+    learner = trained(0)
+    learner.save(tmp_path / "full.pt", full=True)
+    restored = DDQN(mixed_traffic.load_scenario("paper-two-lane"), seed=5, learning_starts=64, batch_size=64)
+    restored.load(tmp_path / "full.pt")
+    assert restored.updates == learner.updates and restored.buffer.size == learner.buffer.size
+    assert learner.update()["loss"] == pytest.approx(restored.update()["loss"])  # same sampler state, same weights
+    # loads without running code
+    state = torch.load(tmp_path / "full.pt", weights_only=True)
+    assert state["learner"] == "ddqn"
+
+    data = (tmp_path / "full.pt").read_bytes()
+    (tmp_path / "truncated.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="truncated or corrupted"):
+        restored.load(tmp_path / "truncated.pt")
+    (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="truncated or corrupted"):
+        restored.load(tmp_path / "garbage.pt")
+    with pytest.raises(CheckpointError, match="does not exist"):
+        restored.load(tmp_path / "missing.pt")
+    safe = SafeDDQN(mixed_traffic.load_scenario("paper-two-lane"))
+    with pytest.raises(CheckpointError, match="holds a 'ddqn' learner"):
+        safe.load(tmp_path / "full.pt")
+
+
+def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience():
+    env = mixed_traffic.ego_env("paper-two-lane")
+    observation, _ = env.reset(seed=0)
+    learner = SafeDDQN(env.scenario, seed=0)
+    learner.begin_epoch(0)  # epsilon 1: random proposals
+    sent = [learner.act(observation, env.snapshot(), explore=True) for _ in range(30)]
+    # at the paper's start the green MV is about to cut in: every action is replaced by keep lane + brake
+    assert set(sent) == {3}
+    assert learner.interventions == 30 and learner.buffer.size == 30
+    assert np.all(learner.buffer.terminal[:30] == 1.0)
+    assert np.allclose(learner.buffer.reward[:30], -2000 * learner.config.reward_scale)
+    # evaluation (explore=False) is supervised too, but stores nothing
+    learner.act(observation, env.snapshot(), explore=False)
+    assert learner.buffer.size == 30
+    with pytest.raises(ValueError, match="snapshot"):
+        learner.act(observation)

@@ -1,0 +1,107 @@
+import pytest
+
+import mixed_traffic
+from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
+from mixed_traffic.safety import SafetySupervisor
+
+TWO_LANES = """
+schema = 1
+name = "hand-made"
+[road]
+length = 400.0
+lanes = 2
+lane_width = 3.5
+[ego]
+lane = {ego_lane}
+x = 50.0
+speed = {ego_speed}
+{mvs}
+"""
+MV = """
+[[mvs]]
+name = "{name}"
+lane = {lane}
+x = {x}
+speed = {speed}
+best_speed = {best}
+"""
+
+
+def situation(write_scenario, ego_lane=0, ego_speed=10.0, mvs=()):
+    text = TWO_LANES.format(ego_lane=ego_lane, ego_speed=ego_speed, mvs="".join(MV.format(**m) for m in mvs))
+    env = mixed_traffic.parallel_env(write_scenario(text))
+    env.reset(seed=0)
+    return SafetySupervisor.from_scenario(env.scenario), env.snapshot()
+
+
+def test_lane_change_into_an_approaching_mv_is_replaced_by_lane_keeping(write_scenario):
+    fast_behind = {"name": "fast", "lane": 1, "x": 40.0, "speed": 16.0, "best": 16.0}
+    supervisor, snapshot = situation(write_scenario, mvs=[fast_behind])
+    verdict = supervisor.check(action_index(LEFT, HOLD), snapshot)
+    assert verdict.unsafe and verdict.reason == "ego-lane-change" and verdict.mv == "fast"
+    assert verdict.replacement == action_index(KEEP, HOLD) and not verdict.still_unsafe
+
+
+def test_a_safe_lane_change_passes(write_scenario):
+    far_behind = {"name": "far", "lane": 1, "x": 5.0, "speed": 10.0, "best": 10.0}
+    supervisor, snapshot = situation(write_scenario, mvs=[far_behind])
+    verdict = supervisor.check(action_index(LEFT, HOLD), snapshot)
+    assert not verdict.unsafe and verdict.replacement == action_index(LEFT, HOLD)
+
+
+def test_mv_predicted_to_cut_in_makes_acceleration_unsafe():
+    env = mixed_traffic.parallel_env("paper-two-lane")  # the green MV decides to change in front of the ego
+    env.reset(seed=0)
+    supervisor = SafetySupervisor.from_scenario(env.scenario)
+    judgement = supervisor.judge(env.snapshot())
+    assert judgement.mv_lateral_speed[0] == pytest.approx(1.8)  # green, predicted to move left
+    verdict = supervisor.check(action_index(KEEP, ACCELERATE), env.snapshot())
+    assert verdict.unsafe and verdict.reason == "mv-lane-change" and verdict.mv == "green"
+    assert verdict.replacement == action_index(KEEP, BRAKE)
+
+
+def test_without_the_predicted_cut_in_acceleration_is_safe(write_scenario):
+    # The same start, but the green MV is content at its speed: nobody changes lanes.
+    content = {"name": "green", "lane": 0, "x": 64.6, "speed": 5.56, "best": 5.56}
+    supervisor, snapshot = situation(write_scenario, ego_lane=1, ego_speed=5.56, mvs=[content])
+    assert not supervisor.check(action_index(KEEP, ACCELERATE), snapshot).unsafe
+
+
+def test_off_road_is_caught(write_scenario):
+    supervisor, snapshot = situation(write_scenario, ego_lane=1)
+    verdict = supervisor.check(action_index(LEFT, ACCELERATE), snapshot)
+    assert verdict.unsafe and verdict.reason == "off-road"
+    assert verdict.replacement == action_index(KEEP, ACCELERATE)
+    assert not supervisor.check(action_index(RIGHT, ACCELERATE), snapshot).unsafe
+
+
+def test_braking_margin_catches_a_fast_approach_the_horizon_alone_misses(write_scenario):
+    slow_ahead = {"name": "slow", "lane": 0, "x": 90.0, "speed": 5.0, "best": 5.0}  # 35.4 m gap, closing 15 m/s
+    supervisor, snapshot = situation(write_scenario, ego_speed=20.0, mvs=[slow_ahead])
+    hold = action_index(KEEP, HOLD)
+    assert supervisor.check(hold, snapshot).unsafe
+    paper_rule = SafetySupervisor(braking_margin=False)  # the paper's numbers, its rule alone
+    assert not paper_rule.check(hold, snapshot).unsafe
+
+
+def test_supervised_random_ego_never_crashes_in_the_paper_scenario():
+    import numpy as np
+
+    env = mixed_traffic.ego_env("paper-two-lane")
+    supervisor = SafetySupervisor.from_scenario(env.scenario)
+    rng = np.random.default_rng(0)
+    for episode in range(15):
+        env.reset(seed=episode)
+        done = False
+        while not done:
+            verdict = supervisor.check(int(rng.integers(9)), env.snapshot())
+            _, _, terminated, truncated, info = env.step(verdict.replacement)
+            done = terminated or truncated
+        assert not info["collision"] and not info["off_road"]
+
+
+def test_bad_action_is_rejected():
+    env = mixed_traffic.parallel_env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="0..8"):
+        SafetySupervisor().check(9, env.snapshot())

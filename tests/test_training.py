@@ -1,0 +1,155 @@
+import json
+
+import pytest
+
+from mixed_traffic.cli import main
+from mixed_traffic.reproduce import Plan, reproduce
+from mixed_traffic.training import RunError, read_jsonl, train
+
+SHORT = """
+schema = 1
+name = "short-paper"
+description = "The paper's start on a 120 m road with a 12 s limit: short epochs for tests."
+[road]
+length = 120.0
+lanes = 2
+lane_width = 3.5
+[episode]
+time_limit = 12.0
+[ego]
+lane = 1
+x = 20.0
+speed = 5.56
+[[mvs]]
+name = "green"
+lane = 0
+x = 34.6
+speed = 5.56
+best_speed = 12.5
+[[mvs]]
+name = "red"
+lane = 0
+x = 54.2
+speed = 5.56
+best_speed = 5.56
+"""
+RECORD_KEYS = {
+    "epoch",
+    "seed",
+    "return",
+    "steps",
+    "outcome",
+    "collision",
+    "collided_with",
+    "off_road",
+    "interventions",
+    "epsilon",
+    "seconds",
+    "wall_time",
+}
+SUMMARY_KEYS = {
+    "agent",
+    "scenario",
+    "seed",
+    "epochs",
+    "training_collisions",
+    "collision_ratio",
+    "final_eval_return",
+    "wall_seconds",
+}
+
+
+@pytest.fixture
+def short(write_scenario):
+    return write_scenario(SHORT, "short.toml")
+
+
+@pytest.mark.parametrize("agent", ["ddqn", "safe-ddqn"])
+def test_short_training_writes_records_and_summary(tmp_path, short, agent):
+    summary = train(tmp_path / agent, agent, scenario=short, epochs=4, seed=3, eval_every=2, eval_episodes=2)
+    assert SUMMARY_KEYS <= set(summary)
+    records = read_jsonl(tmp_path / agent / "epochs.jsonl")
+    assert [r["epoch"] for r in records] == [0, 1, 2, 3]
+    assert all(RECORD_KEYS <= set(r) for r in records)
+    assert summary["training_collisions"] == sum(r["collision"] for r in records)
+    assert summary["collision_ratio"] == pytest.approx(summary["training_collisions"] / 4)
+    evals = read_jsonl(tmp_path / agent / "evals.jsonl")
+    assert [(e["epoch"], e["episode"]) for e in evals] == [(1, 0), (1, 1), (3, 0), (3, 1)]
+    assert summary["final_eval_return"] == pytest.approx((evals[2]["return"] + evals[3]["return"]) / 2)
+    on_disk = json.loads((tmp_path / agent / "summary.json").read_text())
+    assert on_disk == summary
+    if agent == "safe-ddqn":
+        assert summary["training_collisions"] == 0 and any(r["interventions"] > 0 for r in records)
+
+
+def test_resume_continues_the_epoch_count_and_keeps_every_record(tmp_path, short):
+    folder = tmp_path / "run"
+    train(folder, "ddqn", scenario=short, epochs=3, seed=0, eval_every=2)
+    before = read_jsonl(folder / "epochs.jsonl")
+    # a run killed while writing: a half-written line after the last checkpoint
+    with open(folder / "epochs.jsonl", "a") as handle:
+        handle.write('{"epoch": 3, "ret')
+    with pytest.raises(RunError, match="already holds a run"):
+        train(folder, "ddqn", scenario=short, epochs=6, seed=0)
+    train(folder, "ddqn", scenario=short, epochs=6, seed=0, resume=True, eval_every=2)
+    after = read_jsonl(folder / "epochs.jsonl")
+    assert [r["epoch"] for r in after] == list(range(6))
+    assert after[:3] == before
+    # the resumed run is the run that was never interrupted
+    straight = tmp_path / "straight"
+    train(straight, "ddqn", scenario=short, epochs=6, seed=0, eval_every=2)
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in ("seconds", "wall_time")} for r in rs]  # noqa: E731
+    assert strip(read_jsonl(straight / "epochs.jsonl")) == strip(after)
+
+
+def test_resume_without_a_checkpoint_and_with_another_agent_fail_clearly(tmp_path, short):
+    with pytest.raises(RunError, match="nothing to resume"):
+        train(tmp_path / "none", "ddqn", scenario=short, epochs=2, resume=True)
+    train(tmp_path / "run", "ddqn", scenario=short, epochs=1)
+    with pytest.raises(RunError, match="agent = 'ddqn'"):
+        train(tmp_path / "run", "safe-ddqn", scenario=short, epochs=2, resume=True)
+
+
+def test_corrupted_checkpoint_is_one_clear_line_from_the_cli(tmp_path, short, capsys):
+    folder = tmp_path / "run"
+    train(folder, "ddqn", scenario=short, epochs=1)
+    checkpoint = folder / "checkpoint.pt"
+    checkpoint.write_bytes(checkpoint.read_bytes()[:100])
+    code = main(
+        [
+            "train",
+            "--agent",
+            "ddqn",
+            "--scenario",
+            short,
+            "--epochs",
+            "2",
+            "--out",
+            str(folder),
+            "--resume",
+            "--no-progress",
+        ]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "truncated or corrupted" in err[0]
+
+
+def test_unknown_agent_is_rejected(tmp_path, capsys):
+    assert main(["train", "--agent", "dqn", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown agent 'dqn'" in capsys.readouterr().err
+
+
+def test_reproduce_writes_the_table_and_both_figures(tmp_path, short):
+    plan = Plan(epochs=3, seeds=(0, 1), scenario=short, eval_every=2, eval_episodes=1, epsilon_decay_epochs=2)
+    table = reproduce(tmp_path, plan, workers=2)
+    assert set(table["agents"]) == {"safe-ddqn", "ddqn"}
+    for agent, row in table["agents"].items():
+        assert len(row["collisions_per_seed"]) == 2
+        summaries = [json.loads((tmp_path / agent / f"seed-{s}" / "summary.json").read_text()) for s in (0, 1)]
+        assert row["collisions_per_seed"] == [s["training_collisions"] for s in summaries]
+    assert table["agents"]["ddqn"]["paper_ratio"] == 0.086
+    for name in ("fig5_training_return.png", "fig6_eval_return.png", "table4.md", "table4.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    # plot again from the run folders
+    assert main(["plot", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / "fig6_eval_return.png").stat().st_size > 1000
