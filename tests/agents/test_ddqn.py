@@ -69,7 +69,7 @@ def trained(seed, updates=20):
 
 def test_same_seed_gives_the_same_weights_on_the_cpu():
     a, b, c = trained(1), trained(1), trained(2)
-    for pa, pb, pc in zip(a.online.parameters(), b.online.parameters(), c.online.parameters(), strict=True):
+    for pa, pb in zip(a.online.parameters(), b.online.parameters(), strict=True):
         assert torch.equal(pa, pb)
     assert not all(torch.equal(pa, pc) for pa, pc in zip(a.online.parameters(), c.online.parameters(), strict=True))
 
