@@ -39,40 +39,39 @@ class DDQNConfig:
 
 
 class ReplayBuffer:
-    """A ring buffer of transitions in preallocated arrays."""
+    """A ring buffer of transitions in preallocated CPU tensors (sampling indexes them directly)."""
+
+    FIELDS = ("obs", "next_obs", "action", "reward", "terminal")
 
     def __init__(self, capacity: int, obs_size: int = EGO_OBS_SIZE):
         self.capacity = capacity
-        self.obs = np.zeros((capacity, obs_size), dtype=np.float32)
-        self.next_obs = np.zeros((capacity, obs_size), dtype=np.float32)
-        self.action = np.zeros(capacity, dtype=np.int64)
-        self.reward = np.zeros(capacity, dtype=np.float32)
-        self.terminal = np.zeros(capacity, dtype=np.float32)
+        self.obs = torch.zeros((capacity, obs_size), dtype=torch.float32)
+        self.next_obs = torch.zeros((capacity, obs_size), dtype=torch.float32)
+        self.action = torch.zeros(capacity, dtype=torch.int64)
+        self.reward = torch.zeros(capacity, dtype=torch.float32)
+        self.terminal = torch.zeros(capacity, dtype=torch.float32)
+        self._views = [t.numpy() for t in (self.obs, self.next_obs, self.action, self.reward, self.terminal)]
         self.size = 0
         self.cursor = 0
 
     def add(self, obs, action: int, reward: float, next_obs, terminal: bool) -> None:
         i = self.cursor
-        self.obs[i], self.action[i], self.reward[i] = obs, action, reward
-        self.next_obs[i], self.terminal[i] = next_obs, float(terminal)
+        o, n, a, r, t = self._views  # numpy views of the tensors: cheap element writes
+        o[i], a[i], r[i], n[i], t[i] = obs, action, reward, next_obs, float(terminal)
         self.cursor = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def sample(self, index: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return tuple(getattr(self, name)[index] for name in self.FIELDS)
+
     def state_dict(self) -> dict:
         n = self.size
-        return {
-            "size": n,
-            "cursor": self.cursor,
-            **{
-                k: torch.from_numpy(getattr(self, k)[:n].copy())
-                for k in ("obs", "next_obs", "action", "reward", "terminal")
-            },
-        }
+        return {"size": n, "cursor": self.cursor, **{k: getattr(self, k)[:n].clone() for k in self.FIELDS}}
 
     def load_state_dict(self, state: dict) -> None:
         n = int(state["size"])
-        for key in ("obs", "next_obs", "action", "reward", "terminal"):
-            getattr(self, key)[:n] = state[key].numpy()
+        for key in self.FIELDS:
+            getattr(self, key)[:n] = state[key]
         self.size, self.cursor = n, int(state["cursor"])
 
 
@@ -141,9 +140,8 @@ class DDQN(Learner):
         c, b = self.config, self.buffer
         if b.size < max(c.learning_starts, c.batch_size):
             return {}
-        index = torch.randint(0, b.size, (c.batch_size,), generator=self.sampler).numpy()
-        to = lambda a: torch.as_tensor(a[index], device=self.device)  # noqa: E731
-        obs, action, reward, next_obs, terminal = to(b.obs), to(b.action), to(b.reward), to(b.next_obs), to(b.terminal)
+        index = torch.randint(0, b.size, (c.batch_size,), generator=self.sampler)
+        obs, next_obs, action, reward, terminal = (t.to(self.device) for t in b.sample(index))
         y = double_dqn_targets(self.online, self.target, reward, next_obs, terminal, c.gamma)
         q = self.online(obs).gather(1, action[:, None]).squeeze(1)
         loss = nn.functional.smooth_l1_loss(q, y)

@@ -116,8 +116,8 @@ def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience():
     # at the paper's start the green MV is about to cut in: every action is replaced by keep lane + brake
     assert set(sent) == {3}
     assert learner.interventions == 30 and learner.buffer.size == 30
-    assert np.all(learner.buffer.terminal[:30] == 1.0)
-    assert np.allclose(learner.buffer.reward[:30], -2000 * learner.config.reward_scale)
+    assert bool((learner.buffer.terminal[:30] == 1.0).all())
+    assert np.allclose(learner.buffer.reward[:30].numpy(), -2000 * learner.config.reward_scale)
     # evaluation (explore=False) is supervised too, but stores nothing
     learner.act(observation, env.snapshot(), explore=False)
     assert learner.buffer.size == 30
