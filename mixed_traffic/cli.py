@@ -8,7 +8,7 @@ import sys
 
 import mixed_traffic
 
-COMMANDS = ["run", "train"]  # modules of mixed_traffic.commands, in the order --help lists them
+COMMANDS = ["run", "train", "scenarios"]  # modules of mixed_traffic.commands, in the order --help lists them
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -64,6 +64,14 @@ class LowLevelController:
         self.heading_pid = PID(n, gains.heading_kp, kd=gains.heading_kd)
         self.speed_reference = world.state().speed.copy()  # (n,) [m/s]
 
+    def add_vehicle(self, speed: float) -> None:
+        """Grow the loops by one vehicle (the world's newest), starting at ``speed`` [m/s]."""
+        for pid in (self.speed_pid, self.heading_pid):
+            pid.integral = np.append(pid.integral, 0.0)
+            if pid.previous is not None:
+                pid.previous = np.append(pid.previous, 0.0)
+        self.speed_reference = np.append(self.speed_reference, speed)
+
     def lateral_speed_target(self, y: np.ndarray, v_y: np.ndarray) -> np.ndarray:
         """[m/s] the commanded lateral speed, or lane keeping's where ``v_y`` is 0."""
         road = self.world.road

@@ -28,11 +28,15 @@ class EgoEnv(gym.Env):
 
     def __init__(self, scenario: str | Scenario = "paper-two-lane", render_mode: str | None = None, **overrides):
         self.parallel = MixedTrafficParallelEnv(scenario, render_mode=render_mode, **overrides)
-        self.scenario = self.parallel.scenario
         self.render_mode = render_mode
         self.observation_space = self.parallel.observation_space(EGO)
         self.action_space = self.parallel.action_space(EGO)
         self._observations = None
+
+    @property
+    def scenario(self) -> Scenario:
+        """This episode's scenario (a randomised file draws a new one at every reset)."""
+        return self.parallel.scenario
 
     @property
     def mv_policies(self):

@@ -3,6 +3,8 @@
 A vehicle occupies every lane its footprint overlaps, so a car halfway through a lane
 change is in both lanes: it becomes the leader of the car behind it in the new lane as
 soon as it starts to cross. Gaps are bumper to bumper along x (negative: alongside).
+The end of a lane (a lane drop) is a standing obstacle in that lane, so a driver who
+approaches it is blocked and has a lane change to decide.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mixed_traffic.world.road import Road
+
+END_LENGTH = 0.2  # [m] the end of a lane, as an obstacle: a thin standing block across the lane
 
 
 @dataclass(frozen=True)
@@ -31,12 +35,27 @@ def occupancy(y: np.ndarray, width: np.ndarray, road: Road) -> np.ndarray:
     return (hi > edges[None, :-1]) & (lo < edges[None, 1:])
 
 
-def find_neighbours(x, y, length, width, road: Road) -> Neighbours:
+def lane_end_obstacles(road: Road) -> np.ndarray:
+    """(m, 4) the ends of lanes as standing obstacles: x, y, length, width [m] of each."""
+    return np.array(
+        [
+            (end.x + END_LENGTH / 2, float(road.lane_center(end.lane)), END_LENGTH, road.lane_width / 2)
+            for end in road.lane_ends
+        ]
+    ).reshape(-1, 4)
+
+
+def find_neighbours(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:
     """Nearest vehicle ahead and behind each vehicle in every lane.
 
     ``x, y, length, width``: (n,) arrays. Ties in x are broken by index, so every pair
-    is ordered one way.
+    is ordered one way. ``obstacles``: (m, 4) rows of x, y, length, width (such as
+    :func:`lane_end_obstacles`); they are found as neighbours, with indices n..n+m-1
+    (their speed is 0), but have no row of their own.
     """
+    n_vehicles = len(x)
+    if obstacles is not None and len(obstacles):
+        x, y, length, width = (np.concatenate([v, obstacles[:, k]]) for k, v in enumerate((x, y, length, width)))
     n = len(x)
     dx = x[None, :] - x[:, None]  # (n, n) x_j - x_i
     order = np.arange(n)
@@ -56,4 +75,5 @@ def find_neighbours(x, y, length, width, road: Road) -> Neighbours:
 
     front, front_gap = nearest(ahead)
     rear, rear_gap = nearest(behind)
-    return Neighbours(front, front_gap, rear, rear_gap, road.lane_of(y))
+    rows = slice(0, n_vehicles)
+    return Neighbours(front[rows], front_gap[rows], rear[rows], rear_gap[rows], road.lane_of(y[rows]))

@@ -33,6 +33,7 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -44,7 +45,8 @@ from mixed_traffic import actions as act
 from mixed_traffic.control import LowLevelController
 from mixed_traffic.drivers.regret_driver import RegretDriver, is_blocked, side_advantages
 from mixed_traffic.env import observe
-from mixed_traffic.env.neighbours import find_neighbours
+from mixed_traffic.env.inflow import InflowQueue, schedule
+from mixed_traffic.env.neighbours import find_neighbours, lane_end_obstacles
 from mixed_traffic.env.reward import reward_parts, total_reward
 from mixed_traffic.env.snapshot import TrafficSnapshot
 from mixed_traffic.scenario import Scenario, load_scenario
@@ -60,18 +62,21 @@ class MixedTrafficParallelEnv(ParallelEnv):
     def __init__(self, scenario: str | Scenario = "paper-two-lane", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.scenario = load_scenario(scenario)
+        self.template = load_scenario(scenario)  # the file's scenario: a family if it draws values
         if overrides:
-            self.scenario = self.scenario.with_overrides(**overrides)
+            self.template = self.template.with_overrides(**overrides)
+        self.scenario = self.template  # this episode's, drawn from the template at every reset
         self.render_mode = render_mode
-        self.possible_agents = [EGO] + [mv.name for mv in self.scenario.mvs]
-        self.agents: list[str] = []
         s = self.scenario
+        # Vehicles that enter later (inflow) have their agent slots from the start.
+        self.possible_agents = [EGO] + [mv.name for mv in s.mvs] + s.inflow_agents
+        self.agents: list[str] = []
         self.mv_policies = {
-            mv.name: RegretDriver(mv.driver, acceleration=s.acceleration, sensing_range=s.mv_sensing_range)
-            for mv in s.mvs
+            name: RegretDriver(acceleration=s.acceleration, sensing_range=s.mv_sensing_range)
+            for name in self.possible_agents[1:]
         }
-        self._best_speed = np.array([mv.best_speed for mv in s.mvs], dtype=float)
+        for mv in s.mvs:
+            self.mv_policies[mv.name].params = mv.driver
         self._mv_bounds = observe.mv_observation_bounds(s.road, s.mv_sensing_range)
         ego_space = spaces.Box(-1.0, 1.0, (observe.EGO_OBS_SIZE,), np.float32)
         mv_space = spaces.Box(*self._mv_bounds, dtype=np.float32)
@@ -98,7 +103,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
-        s = self.scenario
+        s = self.scenario = self.template.draw(self.np_random)
         self.world = World(s.road)
         starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
         for lane, x, speed in starts:
@@ -107,11 +112,39 @@ class MixedTrafficParallelEnv(ParallelEnv):
         for policy in self.mv_policies.values():
             if hasattr(policy, "reset"):
                 policy.reset()
-        self.agents = list(self.possible_agents)
+        self._names = [EGO] + [mv.name for mv in s.mvs]  # the agent of each world vehicle, in world order
+        self._drivers = [None] + [mv.driver for mv in s.mvs]  # each MV's regret parameters
+        self._best_speed = np.array([mv.best_speed for mv in s.mvs], dtype=float)
+        for mv in s.mvs:
+            self._set_driver(mv.name, mv.driver)
+        self._obstacles = lane_end_obstacles(s.road)
+        self._inflow = InflowQueue(schedule(s, self.np_random))
+        self.agents = list(self._names)
         self.decisions = 0
         self._crashed = np.zeros(len(starts), dtype=bool)
         observations, _, infos = self._observe(contacts=[], lateral=np.full(len(starts), act.KEEP))
         return observations, infos
+
+    def _set_driver(self, name: str, driver) -> None:
+        """Give a RegretDriver policy this episode's parameters (other policies are left alone)."""
+        policy = self.mv_policies[name]
+        if isinstance(policy, RegretDriver):
+            policy.params = driver
+
+    def _admit_inflow(self) -> int:
+        """Put the vehicles whose time has come on the road; return how many entered."""
+        s = self.scenario
+        arrivals = self._inflow.admit(self.decisions * s.decision_period, self.world.state(), s.road, s.vehicle.length)
+        for a in arrivals:
+            self.world.add_vehicle(s.vehicle, a.x, float(s.road.lane_center(a.lane)), a.speed)
+            self.controller.add_vehicle(a.speed)
+            self._names.append(a.name)
+            self._drivers.append(a.driver)
+            self._best_speed = np.append(self._best_speed, a.best_speed)
+            self._crashed = np.append(self._crashed, False)
+            self._set_driver(a.name, a.driver)
+            self.agents.append(a.name)
+        return len(arrivals)
 
     def with_mv_actions(self, observations: dict, ego: int | None = None) -> dict[str, int]:
         """An action for every live MV from its policy in ``mv_policies``, plus the ego's."""
@@ -132,13 +165,15 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self.controller.apply(v_y, a_x, s.dt)
             contacts.extend(self.world.step(s.dt))
         self.decisions += 1
-        observations, rewards, infos = self._observe(contacts, lateral)
+        entered = self._admit_inflow()
+        observations, rewards, infos = self._observe(contacts, np.append(lateral, np.full(entered, act.KEEP)))
         ego_info = infos[EGO]
-        ego_done = ego_info["collision"] or ego_info["off_road"] or ego_info["reached_end"]
+        ends = {"collision": "collision", "off_road": "off_road", "road_end": "reached_end"}  # reason -> info key
+        ego_done = any(ego_info[ends[reason]] for reason in s.terminate_on)
         out_of_time = self.decisions >= s.max_decisions and not ego_done
         terminations = {EGO: ego_done}
         truncations = {EGO: out_of_time}
-        for i, name in enumerate(self.possible_agents[1:], start=1):
+        for i, name in enumerate(self._names[1:], start=1):
             terminations[name] = bool(self._crashed[i]) and (ego_done or out_of_time)
             truncations[name] = (ego_done or out_of_time) and not terminations[name]
         if ego_done or out_of_time:
@@ -155,14 +190,14 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 f"no action for {missing}; every live agent needs one "
                 "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
             )
-        unknown = sorted(set(actions) - set(self.possible_agents))
+        unknown = sorted(set(actions) - set(self._names))
         if unknown:
-            raise ValueError(f"actions for unknown agents {unknown}; agents are {self.possible_agents}")
-        for name in self.possible_agents:
+            raise ValueError(f"actions for unknown agents {unknown}; the agents on the road are {self._names}")
+        for name in self._names:
             a = actions[name]
             if isinstance(a, (bool, np.bool_)) or not isinstance(a, (int, np.integer)) or not 0 <= a < act.N_ACTIONS:
                 raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
-        indices = np.fromiter((actions[name] for name in self.possible_agents), dtype=np.int64)
+        indices = np.fromiter((actions[name] for name in self._names), dtype=np.int64)
         return np.divmod(indices, 3)
 
     # --- reading the world -------------------------------------------------------------
@@ -170,8 +205,11 @@ class MixedTrafficParallelEnv(ParallelEnv):
     def _observe(self, contacts, lateral):
         s, road = self.scenario, self.scenario.road
         state = self.world.state()
-        nb = find_neighbours(state.x, state.y, state.length, state.width, road)
-        names = self.possible_agents
+        nb = find_neighbours(state.x, state.y, state.length, state.width, road, self._obstacles)
+        seen = state  # what drivers see: the ends of lanes too, as standing obstacles after the vehicles
+        if len(self._obstacles):
+            seen = dataclasses.replace(state, speed=np.concatenate([state.speed, np.zeros(len(self._obstacles))]))
+        names = self._names
         hit_by = [[] for _ in names]
         off_road = np.zeros(len(names), dtype=bool)
         for c in contacts:
@@ -184,10 +222,10 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
         observations = {
             EGO: observe.ego_observation(
-                state, nb, road, s.ego_sensing_range, self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
+                seen, nb, road, s.ego_sensing_range, self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
             )
         }
-        mv_obs = observe.mv_observations(state, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds)
+        mv_obs = observe.mv_observations(seen, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds)
         for i, name in enumerate(names[1:]):
             observations[name] = mv_obs[i]
 
@@ -195,7 +233,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         lane = int(nb.lane[0])
         front = int(nb.front[0, lane])
         front_gap = float(nb.front_gap[0, lane]) if front >= 0 else math.inf
-        rel_speed = float(state.speed[front] - state.speed[0]) if front >= 0 else 0.0
+        rel_speed = float(seen.speed[front] - state.speed[0]) if front >= 0 else 0.0
         if front_gap > s.ego_sensing_range:
             front_gap, rel_speed = math.inf, 0.0
         lane_offset = float(state.y[0] - road.lane_center(lane))
@@ -209,7 +247,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         mv_infos = {}
         for i, name in enumerate(names[1:], start=1):
             policy = self.mv_policies[name]
-            driver = s.mvs[i - 1].driver
+            driver = self._drivers[i]
             obs = mv_obs[i - 1]
             mv_infos[name] = {
                 "collision": bool(hit_by[i]),
@@ -264,7 +302,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
             from mixed_traffic.env.render import Renderer
 
             self._renderer = Renderer(self.scenario, self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self.world, self._last[1])
+        return self._renderer.draw(self.world, self._last[1], self._names)
 
     def close(self):
         if self._renderer is not None:

@@ -55,7 +55,8 @@ class Renderer:
             int(round((self.scenario.road.width + MARGIN - y) * PIXELS_PER_METRE)),
         )
 
-    def draw(self, world, infos: dict):
+    def draw(self, world, infos: dict, names: list[str] | None = None):
+        """One frame; ``names``: the agent of each world vehicle (default: the ego, then the scenario's MVs)."""
         pg, road, surface = self.pygame, self.scenario.road, self.surface
         state = world.state()
         x0 = state.x[0] - BEHIND
@@ -76,9 +77,12 @@ class Renderer:
                 )
         end = self._to_pixels(road.length, 0, x0)[0]
         pg.draw.line(surface, COLOURS["marking"], (end, top_left[1]), (end, self._to_pixels(0, 0, x0)[1]), 3)
-        names = [None, *(mv.name for mv in self.scenario.mvs)]
+        names = names or ["ego", *(mv.name for mv in self.scenario.mvs)]
+        for end in road.lane_ends:  # a dropped lane is grass beyond its end
+            corner = self._to_pixels(end.x, (end.lane + 1) * road.lane_width, x0)
+            pg.draw.rect(surface, COLOURS["grass"], (*corner, self.size[0], int(road.lane_width * PIXELS_PER_METRE)))
         for i in range(world.n_vehicles):
-            info = infos["ego"] if i == 0 else infos[names[i]]
+            info = infos[names[i]]
             crashed = info["collision"] or info["off_road"]
             colour = COLOURS["crashed"] if crashed else COLOURS["ego" if i == 0 else "mv"]
             pg.draw.polygon(surface, colour, [self._to_pixels(x, y, x0) for x, y in world.corners(i)])

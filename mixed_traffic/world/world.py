@@ -77,12 +77,26 @@ class World:
         self.space.on_collision(VEHICLE, EDGE, begin=self._on_edge)
 
     def _add_edges(self) -> None:
-        start, end = -EDGE_OVERHANG, self.road.length + EDGE_OVERHANG
-        for y in (-self.road.shoulder, self.road.width + self.road.shoulder):
-            edge = pymunk.Segment(self.space.static_body, (start, y), (end, y), EDGE_RADIUS)
-            edge.collision_type = EDGE
-            edge.friction = 0.5
-            self.space.add(edge)
+        """An edge wall along each side; where an outer lane ends, a wall across it and the edge moves in."""
+        road = self.road
+        start, end = -EDGE_OVERHANG, road.length + EDGE_OVERHANG
+        for lane, outer, inner in (
+            (0, -road.shoulder, road.lane_width),
+            (road.n_lanes - 1, road.width + road.shoulder, road.width - road.lane_width),
+        ):
+            x_end = road.lane_end(lane)
+            if x_end > road.length:
+                self._add_wall((start, outer), (end, outer))
+                continue
+            self._add_wall((start, outer), (x_end, outer))
+            self._add_wall((x_end, outer), (x_end, inner))
+            self._add_wall((x_end, inner), (end, inner))
+
+    def _add_wall(self, a: tuple[float, float], b: tuple[float, float]) -> None:
+        edge = pymunk.Segment(self.space.static_body, a, b, EDGE_RADIUS)
+        edge.collision_type = EDGE
+        edge.friction = 0.5
+        self.space.add(edge)
 
     @property
     def n_vehicles(self) -> int:

@@ -1,0 +1,81 @@
+"""A :class:`~.parse.Template` and a random generator -> one episode's :class:`~.model.Scenario`.
+
+Values are drawn in the file's order (ego, then each MV, then the rest), so a seed
+gives the same episode for as long as the file is unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mixed_traffic.scenarios.distributions import draw
+from mixed_traffic.scenarios.model import EgoSpec, InflowSpec, MVSpec, RewardConfig, SafetyConfig, Scenario
+from mixed_traffic.scenarios.parse import Template
+from mixed_traffic.world.road import LaneEnd, Road
+from mixed_traffic.world.vehicle import VehicleSpec
+
+NOMINAL_SEED = 0  # load_scenario's own draw of a randomised file
+
+
+def build(template: Template, rng: np.random.Generator | None = None) -> Scenario:
+    d = template.data
+    rng = rng if rng is not None else np.random.default_rng(NOMINAL_SEED)
+    r, road, episode, ego = d["reward"], d["road"], d["episode"], d["ego"]
+    ego_spec = EgoSpec(draw(ego["lane"], rng), draw(ego["x"], rng), draw(ego["speed"], rng))
+    target = draw(ego["target_speed"], rng)
+    mvs = tuple(
+        MVSpec(
+            mv["name"] or f"mv_{i}",
+            draw(mv["lane"], rng),
+            draw(mv["x"], rng),
+            draw(mv["speed"], rng),
+            draw(mv["best_speed"], rng),
+            draw(mv["driver"], rng),
+        )
+        for i, mv in enumerate(d["mvs"])
+    )
+    reward = {k: v for k, v in r.items() if v is not None}
+    reward.setdefault("v_target", 12.5 if target is None else target)
+    reward.setdefault("v_max", road["speed_limit"])
+    inflow = tuple(
+        InflowSpec(
+            lane=f["lane"],
+            rate=f["rate"],
+            speed=f["speed"],
+            best_speed=f["best_speed"],
+            driver=f["driver"],
+            x=f["x"],
+            min_gap=f["min_gap"],
+            slots=f["slots"],
+            name=f["name"] or f"in{i}",
+        )
+        for i, f in enumerate(d["inflow"])
+    )
+    return Scenario(
+        name=d["name"],
+        description=d["description"],
+        road=Road(
+            road["length"],
+            road["lanes"],
+            road["lane_width"],
+            road["shoulder"],
+            tuple(LaneEnd(e["lane"], e["x"]) for e in road["lane_ends"]),
+        ),
+        ego=ego_spec,
+        mvs=mvs,
+        dt=episode["dt"],
+        decision_steps=episode["decision_steps"],
+        time_limit=episode["time_limit"],
+        terminate_on=tuple(episode["terminate_on"]),
+        speed_limit=road["speed_limit"],
+        lateral_speed=d["actions"]["lateral_speed"],
+        acceleration=d["actions"]["acceleration"],
+        ego_sensing_range=d["sensing"]["ego_range"],
+        mv_sensing_range=d["sensing"]["mv_range"],
+        reward=RewardConfig(**reward),
+        safety=SafetyConfig(**d["safety"]),
+        vehicle=VehicleSpec(**d["vehicle"]),
+        inflow=inflow,
+        source=template.source,
+        template=template,
+    )

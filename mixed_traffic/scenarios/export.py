@@ -1,0 +1,68 @@
+"""A :class:`~.model.Scenario` back to the file's layout: what ``scenarios show`` prints.
+
+The result, written as TOML, is itself a valid scenario file (``schema = 2``) that loads
+to the same scenario: every default spelled out, every distribution drawn (except the
+per-vehicle ones of inflow streams).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from mixed_traffic.scenarios.distributions import describe
+from mixed_traffic.scenarios.keys import SCHEMA_VERSION
+from mixed_traffic.scenarios.model import Scenario
+
+
+def scenario_to_file(s: Scenario) -> dict:
+    road = s.road
+    return {
+        "schema": SCHEMA_VERSION,
+        "name": s.name,
+        "description": s.description,
+        "road": {
+            "length": road.length,
+            "lanes": road.n_lanes,
+            "lane_width": road.lane_width,
+            "shoulder": road.shoulder,
+            "speed_limit": s.speed_limit,
+            "lane_ends": [{"lane": e.lane, "x": e.x} for e in road.lane_ends],
+        },
+        "episode": {
+            "dt": s.dt,
+            "decision_steps": s.decision_steps,
+            "time_limit": s.time_limit,
+            "terminate_on": list(s.terminate_on),
+        },
+        "ego": {"lane": s.ego.lane, "x": s.ego.x, "speed": s.ego.speed},
+        "mvs": [
+            {
+                "name": m.name,
+                "lane": m.lane,
+                "x": m.x,
+                "speed": m.speed,
+                "best_speed": m.best_speed,
+                "driver": dataclasses.asdict(m.driver),
+            }
+            for m in s.mvs
+        ],
+        "inflow": [
+            {
+                "name": f.name,
+                "lane": f.lane,
+                "rate": f.rate,
+                "speed": describe(f.speed),
+                "best_speed": describe(f.best_speed),
+                "driver": describe(f.driver),
+                "x": f.x,
+                "min_gap": f.min_gap,
+                "slots": f.slots,
+            }
+            for f in s.inflow
+        ],
+        "actions": {"lateral_speed": s.lateral_speed, "acceleration": s.acceleration},
+        "sensing": {"ego_range": s.ego_sensing_range, "mv_range": s.mv_sensing_range},
+        "reward": dataclasses.asdict(s.reward),
+        "safety": dataclasses.asdict(s.safety),
+        "vehicle": dataclasses.asdict(s.vehicle),
+    }

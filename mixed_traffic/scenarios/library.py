@@ -1,0 +1,64 @@
+"""Finding and loading scenarios: built-in names or paths to ``.toml`` files."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from mixed_traffic.scenarios.build import build
+from mixed_traffic.scenarios.model import Scenario, ScenarioError, did_you_mean
+from mixed_traffic.scenarios.parse import Template, parse
+
+
+def builtin_folder():
+    """The built-in scenarios: the source tree's ``scenarios/``, or its copy in an installed wheel."""
+    source_tree = Path(__file__).resolve().parents[2] / "scenarios"
+    if (source_tree / "paper-two-lane.toml").is_file():
+        return source_tree
+    return resources.files("mixed_traffic._scenarios")
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios that ship with the package."""
+    return sorted(p.name[: -len(".toml")] for p in builtin_folder().iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_descriptions() -> list[dict]:
+    """``[{"name": ..., "description": ...}]`` of every built-in scenario, read without validating."""
+    out = []
+    for name in builtin_names():
+        try:
+            data = tomllib.loads((builtin_folder() / f"{name}.toml").read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError:
+            data = {}
+        out.append({"name": name, "description": str(data.get("description", ""))})
+    return out
+
+
+def load_template(scenario: str | Path) -> Template:
+    """A built-in scenario by name, or a scenario file by path, checked but not drawn."""
+    text = str(scenario)
+    if text.endswith(".toml") or Path(text).is_file():
+        path = Path(text)
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {text!r} does not exist")
+        return parse(path.read_text(encoding="utf-8"), str(path), path.parent)
+    names = builtin_names()
+    if text not in names:
+        raise ScenarioError(
+            f"unknown scenario {text!r}{did_you_mean(text, names)}; "
+            f"built-in scenarios: {', '.join(names)}; or give a path to a .toml file"
+        )
+    return parse((builtin_folder() / f"{text}.toml").read_text(encoding="utf-8"), f"{text}.toml")
+
+
+def load_scenario(scenario: str | Path | Scenario) -> Scenario:
+    """A built-in scenario by name, or a scenario file by path.
+
+    A randomised file gives its draw with seed 0; ``scenario.draw(rng)`` gives others
+    (the env draws one at every ``reset``).
+    """
+    if isinstance(scenario, Scenario):
+        return scenario
+    return build(load_template(scenario))

@@ -1,0 +1,313 @@
+"""TOML text -> a :class:`Template`: every key checked against :data:`~.keys.FORMAT`.
+
+Problems are collected, not raised one by one, so that a file's every mistake is
+reported at once. A template is the file with its defaults filled in, its driver
+profiles resolved to regret parameters, and its distributions kept as such: drawing
+from it (:mod:`~.build`) gives one episode's :class:`~.model.Scenario`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from mixed_traffic.drivers.profile import ProfileError, builtin_profile_names, load_profile
+from mixed_traffic.drivers.regret import RegretParams
+from mixed_traffic.scenarios.distributions import Choice, RandomRecord, Uniform, is_random
+from mixed_traffic.scenarios.keys import FORMAT, PROFILE_KEY, REGRET_KEYS, SCHEMA_VERSION, SCHEMA_VERSIONS, Key
+from mixed_traffic.scenarios.model import TERMINATIONS, Problem, ScenarioError, did_you_mean
+
+INVALID = object()  # what a key that failed its check holds
+
+
+@dataclass(frozen=True)
+class Template:
+    """A checked scenario file: plain values, distributions and resolved drivers, by key."""
+
+    data: dict
+    source: str
+    schema: int
+    is_random: bool
+
+
+def parse(text: str, source: str, base_dir: Path | None = None) -> Template:
+    """Check a scenario file's text; raise one :class:`ScenarioError` that lists every problem."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(source=source, problems=[Problem("", f"not valid TOML: {error}")]) from None
+    checker = Checker(source, base_dir)
+    resolved = checker.file(data)
+    if not checker.problems:
+        from mixed_traffic.scenarios.check import check_template
+
+        checker.problems.extend(check_template(resolved))
+    if checker.problems:
+        raise ScenarioError(source=source, problems=checker.problems)
+    return Template(resolved, source, checker.schema, checker.random)
+
+
+def join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def show(value: Any) -> str:
+    """A value as the file would spell it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value + '"'
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {show(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(show(v) for v in value) + "]"
+    return repr(value)
+
+
+def expected(key: Key) -> str:
+    kind = {
+        "number": "a number",
+        "integer": "an integer",
+        "string": "a string",
+        "boolean": "true or false",
+        "table": "a table",
+        "tables": "an array of tables",
+    }
+    text = kind.get(key.kind, key.kind)
+    if key.minimum is not None:
+        text += f" {'>' if key.exclusive else '>='} {key.minimum:g}"
+    if key.unit:
+        text += f" ({key.unit})"
+    if key.random:
+        text += ", or a distribution {uniform = [low, high]} or {choice = [...]}"
+    return text
+
+
+class Checker:
+    def __init__(self, source: str, base_dir: Path | None):
+        self.source = source
+        self.base_dir = base_dir
+        self.problems: list[Problem] = []
+        self.schema = SCHEMA_VERSION
+        self.random = False
+        self.profiles: dict[str, Any] = {}  # this file's [profiles], resolved
+        self.default_driver: Any = RegretParams()  # the file's [driver], once read
+
+    def problem(self, path: str, message: str) -> None:
+        self.problems.append(Problem(path, message))
+
+    # --- the file and its tables ---------------------------------------------------------
+
+    def file(self, data: dict) -> dict:
+        schema = data.get("schema")
+        if schema not in SCHEMA_VERSIONS:
+            got = "missing" if schema is None else f"got {show(schema)}"
+            self.problem("schema", f"{got}; expected one of {', '.join(map(str, SCHEMA_VERSIONS))}")
+        else:
+            self.schema = schema
+        order = ["schema", "name", "description", "profiles", "driver"]  # profiles before their users
+        keys = [FORMAT.child(n) for n in order] + [k for k in FORMAT.keys if k.name not in order]
+        self.unknown(data, FORMAT, "")
+        out = {}
+        for key in keys:
+            out[key.name] = self.child(data, key, key.name)
+            if key.name == "driver" and out["driver"] is not INVALID:
+                self.default_driver = out["driver"]
+        return out
+
+    def child(self, data: dict, key: Key, path: str) -> Any:
+        if key.name in data and key.since <= self.schema:
+            return self.value(data[key.name], key, path)
+        return self.missing(key, path)
+
+    def unknown(self, data: dict, table: Key, path: str) -> None:
+        names = {k.name: k for k in table.keys}
+        for name in data:
+            key = names.get(name)
+            if key is None:
+                allowed = ", ".join(sorted(k.name for k in table.keys if k.since <= self.schema))
+                self.problem(join(path, name), f"unknown key{did_you_mean(name, names)}; allowed here: {allowed}")
+            elif key.since > self.schema:
+                self.problem(join(path, name), f"needs schema = {key.since} (this file says schema = {self.schema})")
+
+    def missing(self, key: Key, path: str):
+        if key.required:
+            self.problem(path, f"missing; expected {expected(key)}: {key.doc}")
+            return INVALID
+        if key.kind == "table":
+            return self.table({}, key, path)
+        if key.kind == "driver":
+            return self.default_driver
+        return key.default
+
+    def table(self, data: Any, key: Key, path: str) -> Any:
+        if not isinstance(data, dict):
+            self.problem(path, f"got {show(data)}, expected a table: {key.doc}")
+            return INVALID
+        self.unknown(data, key, path)
+        return {child.name: self.child(data, child, join(path, child.name)) for child in key.keys}
+
+    def tables(self, data: Any, key: Key, path: str) -> Any:
+        if not isinstance(data, list) or not all(isinstance(item, dict) for item in data):
+            self.problem(path, f"got {show(data)}, expected an array of tables ([[{path}]]): {key.doc}")
+            return INVALID
+        return [self.table(item, key, f"{path}[{i}]") for i, item in enumerate(data)]
+
+    # --- values --------------------------------------------------------------------------
+
+    def value(self, value: Any, key: Key, path: str) -> Any:
+        kind = key.kind
+        if kind == "table":
+            return self.table(value, key, path)
+        if kind == "tables":
+            return self.tables(value, key, path)
+        if kind == "driver":
+            return self.driver(value, path, self.default_driver)
+        if kind == "profiles":
+            return self.profile_tables(value, path)
+        if kind in ("number", "integer"):
+            return self.number(value, key, path)
+        if kind == "terminations":
+            return self.terminations(value, path)
+        python_type = {"string": str, "boolean": bool}[kind]
+        if not isinstance(value, python_type):
+            self.problem(path, f"got {show(value)}, expected {expected(key)}")
+            return INVALID
+        return value
+
+    def number(self, value: Any, key: Key, path: str) -> Any:
+        if isinstance(value, dict) and key.random:
+            return self.distribution(value, key, path)
+        integer = key.kind == "integer"
+        ok = isinstance(value, int) if integer else isinstance(value, (int, float)) and math.isfinite(value)
+        if isinstance(value, bool) or not ok:
+            self.problem(path, f"got {show(value)}, expected {expected(key)}")
+            return INVALID
+        if key.minimum is not None and (value <= key.minimum if key.exclusive else value < key.minimum):
+            self.problem(path, f"got {show(value)}, expected {expected(key)}: {key.doc}")
+            return INVALID
+        return value if integer else float(value)
+
+    def distribution(self, value: dict, key: Key, path: str) -> Any:
+        if self.schema < 2:
+            self.problem(path, f"a distribution needs schema = 2 (this file says schema = {self.schema})")
+            return INVALID
+        plain = dataclasses.replace(key, random=False)
+        if set(value) == {"uniform"}:
+            bounds = value["uniform"]
+            if not isinstance(bounds, list) or len(bounds) != 2:
+                wanted = f"{{uniform = [low, high]}} with low, high {expected(plain)}"
+                self.problem(path, f"got {show(value)}, expected {wanted}")
+                return INVALID
+            low, high = (self.number(b, plain, f"{path}.uniform[{i}]") for i, b in enumerate(bounds))
+            if INVALID in (low, high):
+                return INVALID
+            if low > high:
+                self.problem(path, f"got {show(value)}: the uniform's low ({low:g}) is above its high ({high:g})")
+                return INVALID
+            self.random = True
+            return Uniform(low, high, integer=key.kind == "integer")
+        if set(value) == {"choice"}:
+            options = value["choice"]
+            if not isinstance(options, list) or not options:
+                self.problem(path, f"got {show(value)}, expected {{choice = [a, b, ...]}}, a non-empty list")
+                return INVALID
+            values = [self.number(v, plain, f"{path}.choice[{i}]") for i, v in enumerate(options)]
+            if INVALID in values:
+                return INVALID
+            self.random = True
+            return Choice(tuple(values))
+        self.problem(path, f"got {show(value)}, expected {expected(key)}")
+        return INVALID
+
+    def terminations(self, value: Any, path: str) -> Any:
+        if not isinstance(value, list) or any(v not in TERMINATIONS for v in value):
+            self.problem(path, f"got {show(value)}, expected a list of {', '.join(map(show, TERMINATIONS))}")
+            return INVALID
+        return tuple(dict.fromkeys(value))
+
+    # --- drivers -------------------------------------------------------------------------
+
+    def profile_tables(self, value: Any, path: str) -> Any:
+        if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+            self.problem(path, f"got {show(value)}, expected tables [profiles.NAME] of regret parameters")
+            return INVALID
+        for name, table in value.items():
+            self.profiles[name] = self.driver_table(table, f"{path}.{name}", RegretParams())
+        return dict(self.profiles)
+
+    def driver(self, value: Any, path: str, base: Any) -> Any:
+        """A driver: a profile name, a choice of drivers, or a table; INVALID after a problem."""
+        if isinstance(value, str):
+            return self.named_profile(value, path)
+        if isinstance(value, dict) and set(value) == {"choice"} and self.schema >= 2:
+            options = value["choice"]
+            if not isinstance(options, list) or not options:
+                self.problem(path, f"got {show(value)}, expected {{choice = [profile, ...]}}, a non-empty list")
+                return INVALID
+            drivers = [self.driver(v, f"{path}.choice[{i}]", base) for i, v in enumerate(options)]
+            if INVALID in drivers:
+                return INVALID
+            self.random = True
+            return Choice(tuple(drivers))
+        if isinstance(value, dict):
+            return self.driver_table(value, path, base)
+        self.problem(path, f"got {show(value)}, expected a profile name, a table of regret parameters or a choice")
+        return INVALID
+
+    def driver_table(self, value: dict, path: str, base: Any) -> Any:
+        table = Key("driver", "table", "", keys=(PROFILE_KEY, *REGRET_KEYS))
+        self.unknown(value, table, path)
+        if "profile" in value and PROFILE_KEY.since <= self.schema:
+            profile = value["profile"]
+            if not isinstance(profile, str):
+                self.problem(f"{path}.profile", f"got {show(profile)}, expected a profile name or path")
+                return INVALID
+            base = self.named_profile(profile, f"{path}.profile")
+        if base is INVALID:
+            return INVALID
+        if isinstance(base, Choice):
+            self.problem(path, "this table refines a choice of drivers; name one with profile = ...")
+            return INVALID
+        fixed, draws = {}, dict(base.draws) if isinstance(base, RandomRecord) else {}
+        for key in REGRET_KEYS:
+            if key.name in value:
+                v = self.number(value[key.name], key, f"{path}.{key.name}")
+                draws.pop(key.name, None)
+                (draws if is_random(v) else fixed)[key.name] = v
+        if INVALID in fixed.values() or INVALID in draws.values():
+            return INVALID
+        params = dataclasses.replace(base.base if isinstance(base, RandomRecord) else base, **fixed)
+        return RandomRecord(params, draws) if draws else params
+
+    def named_profile(self, name: str, path: str) -> Any:
+        if name in self.profiles:
+            return self.profiles[name]
+        if name in builtin_profile_names():
+            return _builtin_profile(name)
+        candidate = Path(name)
+        if self.base_dir is not None and not candidate.is_absolute():
+            candidate = self.base_dir / candidate
+        if candidate.suffix == ".toml" and candidate.is_file():
+            try:
+                return load_profile(candidate).params
+            except ProfileError as error:
+                self.problem(path, str(error))
+                return INVALID
+        known = [*self.profiles, *builtin_profile_names()]
+        self.problem(
+            path,
+            f"got {show(name)}: no such driver profile{did_you_mean(name, known)}; "
+            f"profiles: {', '.join(known)} (or a path to a profile .toml file)",
+        )
+        return INVALID
+
+
+@lru_cache(maxsize=64)
+def _builtin_profile(name: str) -> RegretParams:
+    return load_profile(name).params
