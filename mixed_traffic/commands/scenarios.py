@@ -11,7 +11,7 @@ import numpy as np
 from mixed_traffic.actions import KEEP_LANE
 from mixed_traffic.scenarios import ScenarioError, builtin_descriptions, load_scenario, load_template
 from mixed_traffic.scenarios.build import build
-from mixed_traffic.scenarios.export import scenario_to_file
+from mixed_traffic.scenarios.export import scenario_to_file, to_toml
 from mixed_traffic.scenarios.reference import json_schema, reference_markdown
 
 GIF_FPS = 10  # frames per second of an animation (one frame per decision, 0.2 s of traffic)
@@ -94,45 +94,6 @@ def write_image(frames: list[np.ndarray], out: Path) -> None:
 def cmd_schema(args) -> int:
     print(reference_markdown() if args.markdown else json.dumps(json_schema(), indent=2))
     return 0
-
-
-def to_toml(data: dict) -> str:
-    """Plain values as TOML: scalars first, then tables, then arrays of tables."""
-    return _toml_table(data, "")
-
-
-def _toml_table(data: dict, path: str) -> str:
-    scalars = {k: v for k, v in data.items() if not _is_table(v) and not _is_tables(v)}
-    lines = [f"{k} = {_toml_value(v)}" for k, v in scalars.items() if v is not None]
-    text = "\n".join(lines) + ("\n" if lines else "")
-    for key, value in data.items():
-        name = f"{path}.{key}" if path else key
-        if _is_table(value):
-            text += f"\n[{name}]\n" + _toml_table(value, name)
-        elif _is_tables(value):
-            for item in value:
-                text += f"\n[[{name}]]\n" + _toml_table(item, name)
-    return text
-
-
-def _is_table(value) -> bool:
-    return isinstance(value, dict) and not ({"uniform", "choice"} & set(value))
-
-
-def _is_tables(value) -> bool:
-    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
-
-
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
 
 
 def register(commands) -> None:

@@ -21,6 +21,10 @@ R is the scenario's ``ego_sensing_range`` (100 m by default); everything is clip
 [-1, 1]. "Right" and "left" are the paper's two lanes: on a road of more lanes they are
 the ego's lane and the one to its left, or, in the leftmost lane, the one to its right
 and the ego's. Gaps are bumper to bumper; a vehicle alongside has a negative gap.
+
+MVs (``mv_observations``, layout :class:`~mixed_traffic.drivers.observation.MVObs`): a
+side lane that ends within the MV's sensing range ahead reads as absent
+(``*_EXISTS = 0``): a driver does not change into a lane it sees ending.
 """
 
 from __future__ import annotations
@@ -104,6 +108,9 @@ def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, bes
         side = lane + step
         valid = (side >= 0) & (side < road.n_lanes)
         side = clip(side, 0, road.n_lanes - 1)
+        if road.lane_ends:  # a lane seen to end within sensing range is no lane to change to
+            lane_end = np.array([road.lane_end(k) for k in range(road.n_lanes)])
+            valid &= lane_end[side] - state.x[mvs] > sensing_range
         rg, rs = seen(nb.rear, nb.rear_gap, side)
         fg, fs = seen(nb.front, nb.front_gap, side)
         obs[:, exists] = valid

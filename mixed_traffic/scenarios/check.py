@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from mixed_traffic.scenarios.distributions import options, span
+from mixed_traffic.scenarios.distributions import Uniform, options, span
 from mixed_traffic.scenarios.model import Problem, Scenario
 
 
@@ -96,20 +96,21 @@ def check_common(n_lanes, length, lane_ends, vehicle_length, starts, inflow, nam
     lanes = f"lanes 0..{n_lanes - 1}, the road has {n_lanes}"
     entries = [Start(f"inflow {path}", path, lane, x) for path, lane, x in inflow]
     for s in starts + entries:
-        bad = [lane for lane in options(s.lane) if not 0 <= lane < n_lanes]
+        bad = [lane for lane in _lanes(s.lane, n_lanes + 1) if not 0 <= lane < n_lanes]
         if bad:
             problems.append(Problem(f"{s.path}.lane", f"lane {bad[0]} does not exist ({lanes})"))
+            continue
         low, high = span(s.x)
         if low < 0 or high > length:
             problems.append(Problem(f"{s.path}.x", f"x = {_range(s.x)} is off the road (0..{length:g} m)"))
-        for lane in options(s.lane):
+        for lane in _lanes(s.lane, n_lanes):
             if lane in ends and high + vehicle_length / 2 > ends[lane]:
                 problems.append(
                     Problem(f"{s.path}.x", f"x = {_range(s.x)} is beyond the end of lane {lane} (x = {ends[lane]:g} m)")
                 )
     for i, a in enumerate(starts):
         for b in starts[i + 1 :]:
-            if set(options(a.lane)) & set(options(b.lane)) and _closest(a.x, b.x) < vehicle_length:
+            if set(_lanes(a.lane, n_lanes)) & set(_lanes(b.lane, n_lanes)) and _closest(a.x, b.x) < vehicle_length:
                 problems.append(
                     Problem(
                         b.path,
@@ -152,6 +153,14 @@ def lane_end_problems(n_lanes: int, length: float, lane_ends) -> list[Problem]:
     if outer and len(lane_ends) >= n_lanes:
         problems.append(Problem("road.lane_ends", "every lane ends; at least one must run to the road's end"))
     return problems
+
+
+def _lanes(lane, n_lanes: int) -> list[int]:
+    """The lanes a lane value can take, those beyond ``n_lanes`` summed up as one (a uniform may be huge)."""
+    if isinstance(lane, Uniform):
+        low, high = int(lane.low), int(lane.high)
+        return list(range(max(low, 0), min(high, n_lanes) + 1)) + ([low] if low < 0 else [])
+    return options(lane)
 
 
 def _closest(a, b) -> float:

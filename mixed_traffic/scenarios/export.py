@@ -8,6 +8,7 @@ per-vehicle ones of inflow streams).
 from __future__ import annotations
 
 import dataclasses
+import json
 
 from mixed_traffic.scenarios.distributions import describe
 from mixed_traffic.scenarios.keys import SCHEMA_VERSION
@@ -66,3 +67,42 @@ def scenario_to_file(s: Scenario) -> dict:
         "safety": dataclasses.asdict(s.safety),
         "vehicle": dataclasses.asdict(s.vehicle),
     }
+
+
+def to_toml(data: dict) -> str:
+    """Plain values as TOML: scalars first, then tables, then arrays of tables."""
+    return _toml_table(data, "")
+
+
+def _toml_table(data: dict, path: str) -> str:
+    scalars = {k: v for k, v in data.items() if not _is_table(v) and not _is_tables(v)}
+    lines = [f"{k} = {_toml_value(v)}" for k, v in scalars.items() if v is not None]
+    text = "\n".join(lines) + ("\n" if lines else "")
+    for key, value in data.items():
+        name = f"{path}.{key}" if path else key
+        if _is_table(value):
+            text += f"\n[{name}]\n" + _toml_table(value, name)
+        elif _is_tables(value):
+            for item in value:
+                text += f"\n[[{name}]]\n" + _toml_table(item, name)
+    return text
+
+
+def _is_table(value) -> bool:
+    return isinstance(value, dict) and not ({"uniform", "choice"} & set(value))
+
+
+def _is_tables(value) -> bool:
+    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)

@@ -23,6 +23,8 @@ from mixed_traffic.world.vehicle import VehicleSpec
 SCHEMA_VERSION = 2  # the current version; files may also say 1
 SCHEMA_VERSIONS = (1, 2)
 REQUIRED = object()  # the default of a key that must be given
+MAX_LANES = 16
+MAX_SLOTS = 1000  # inflow vehicles a stream may send
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,7 @@ class Key:
     unit: str = ""
     minimum: float | None = None
     exclusive: bool = False  # the minimum itself is not allowed
+    maximum: float | None = None
     random: bool = False  # may be a distribution (schema 2)
     since: int = 1
     keys: tuple[Key, ...] = ()
@@ -96,7 +99,7 @@ ROAD = Key(
     "the road: straight, along +x, lanes numbered from the right (lane 0)",
     keys=(
         Key("length", "number", "length; the ego's episode ends when it gets here", REQUIRED, "m", 0.0, True),
-        Key("lanes", "integer", "number of lanes", REQUIRED, minimum=1),
+        Key("lanes", "integer", "number of lanes", REQUIRED, minimum=1, maximum=MAX_LANES),
         positive("lane_width", "width of a lane", Road, unit="m"),
         non_negative("shoulder", "paved margin between the outer lanes and the edge walls", Road, unit="m"),
         positive(
@@ -201,7 +204,7 @@ INFLOW = Key(
         Key("driver", "driver", "drivers of the stream; default: the scenario's [driver]", None),
         non_negative("x", "where a vehicle's centre enters", InflowSpec, unit="m"),
         non_negative("min_gap", "free road needed ahead of and behind the entry point", InflowSpec, unit="m"),
-        Key("slots", "integer", "at most this many vehicles enter (each is an agent)", 10, minimum=1),
+        Key("slots", "integer", "at most this many vehicles enter (agents)", 10, minimum=1, maximum=MAX_SLOTS),
     ),
 )
 ACTIONS = Key(

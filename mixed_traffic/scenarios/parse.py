@@ -81,6 +81,8 @@ def expected(key: Key) -> str:
     text = kind.get(key.kind, key.kind)
     if key.minimum is not None:
         text += f" {'>' if key.exclusive else '>='} {key.minimum:g}"
+    if key.maximum is not None:
+        text += f" and <= {key.maximum:g}"
     if key.unit:
         text += f" ({key.unit})"
     if key.random:
@@ -188,7 +190,8 @@ class Checker:
         if isinstance(value, bool) or not ok:
             self.problem(path, f"got {show(value)}, expected {expected(key)}")
             return INVALID
-        if key.minimum is not None and (value <= key.minimum if key.exclusive else value < key.minimum):
+        too_small = key.minimum is not None and (value <= key.minimum if key.exclusive else value < key.minimum)
+        if too_small or (key.maximum is not None and value > key.maximum):
             self.problem(path, f"got {show(value)}, expected {expected(key)}: {key.doc}")
             return INVALID
         return value if integer else float(value)

@@ -1,0 +1,133 @@
+"""Every built-in scenario runs, and each one shows the traffic it promises."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import mixed_traffic
+from mixed_traffic.actions import KEEP_LANE, action_index
+from mixed_traffic.scenarios import builtin_descriptions, builtin_names, load_scenario
+
+BRAKE_IN_LANE = action_index(1, 0)
+LIBRARY = {
+    "paper-two-lane",
+    "paper-two-lane-mirrored",
+    "paper-random",
+    "dense-highway",
+    "heterogeneous-drivers",
+    "stop-and-go",
+    "lane-drop",
+}
+
+
+def test_the_library_has_every_promised_scenario_each_with_a_description():
+    assert LIBRARY <= set(builtin_names())
+    for entry in builtin_descriptions():
+        assert entry["description"] and "\n" not in entry["description"], entry
+
+
+@pytest.mark.parametrize("name", sorted(LIBRARY))
+def test_pettingzoo_parallel_api(name):
+    parallel_api_test(mixed_traffic.parallel_env(name), num_cycles=150)
+
+
+@pytest.mark.parametrize("name", sorted(LIBRARY))
+def test_500_steps_of_a_random_ego_stay_finite_and_in_their_spaces(name):
+    env = mixed_traffic.parallel_env(name)
+    rng = np.random.default_rng(0)
+    observations, _ = env.reset(seed=0)
+    for _ in range(500):
+        if not env.agents:
+            observations, _ = env.reset(seed=int(rng.integers(1000)))
+        observations, rewards, *_ = env.step(env.with_mv_actions(observations, ego=int(rng.integers(9))))
+        for agent, obs in observations.items():
+            assert np.all(np.isfinite(obs)) and env.observation_space(agent).contains(obs), (agent, obs)
+        assert all(np.isfinite(r) for r in rewards.values())
+
+
+def first_decisions(name, **overrides):
+    env = mixed_traffic.parallel_env(name, **overrides)
+    observations, _ = env.reset(seed=0)
+    _, _, _, _, infos = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
+    return infos
+
+
+def test_the_mirrored_paper_scenario_changes_to_the_right():
+    assert first_decisions("paper-two-lane")["green"]["decision"] == "left"
+    assert first_decisions("paper-two-lane-mirrored")["green"]["decision"] == "right"
+
+
+def test_driver_profiles_decide_differently_in_the_same_situation():
+    infos = first_decisions("heterogeneous-drivers")
+    changes = {
+        profile: sum(infos[f"{profile}_{where}"]["decision"] != "keep" for where in ("near", "far"))
+        for profile in ("aggressive", "average", "cautious")
+    }
+    assert changes == {"aggressive": 2, "average": 1, "cautious": 0}
+    for profile in changes:
+        assert infos[f"{profile}_near"]["blocked"] and infos[f"{profile}_far"]["blocked"]
+
+
+def test_the_paper_family_draws_a_new_start_per_seed_and_replays_a_seed():
+    env = mixed_traffic.parallel_env("paper-random")
+    starts = {}
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        starts.setdefault(seed, []).append(env.scenario)
+    assert starts[1][0] == starts[1][1] != starts[2][0]
+    template = load_scenario("paper-random")
+    assert starts[2][0] == template.draw(np.random.default_rng(2))  # what `scenarios show --seed 2` shows
+
+
+def test_the_lane_drop_makes_every_mv_merge_before_the_end():
+    env = mixed_traffic.parallel_env("lane-drop", terminate_on=[])
+    observations, _ = env.reset(seed=0)
+    end = env.scenario.road.lane_end(0)
+    merged = set()
+    while env.agents:
+        observations, _, _, _, infos = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
+        state = env.world.state()
+        lanes = env.scenario.road.lane_of(state.y)
+        for i, name in enumerate(env.agents):
+            if name != "ego" and lanes[i] == 1 and abs(state.y[i] - 5.25) < 0.5:
+                merged.add(name)
+        assert not np.any((lanes == 0) & (state.x > end)), "a vehicle drove through the end of the lane"
+    started_right = {m.name for m in env.scenario.mvs if m.lane == 0}
+    assert started_right <= merged
+    assert not any(infos[m.name]["off_road"] for m in env.scenario.mvs)
+
+
+def test_stop_and_go_sends_a_jam_wave_back_through_the_queue():
+    env = mixed_traffic.parallel_env("stop-and-go")
+    observations, _ = env.reset(seed=0)
+    speeds = []
+    while env.agents:
+        observations, *_ = env.step(env.with_mv_actions(observations, ego=BRAKE_IN_LANE))
+        speeds.append(env.world.state().speed[1:].copy())
+    speeds = np.array(speeds)  # (decisions, MVs), front of the queue first
+    assert speeds[0].min() > 10.0
+    stopped = speeds.min(axis=0) < 3.0
+    assert stopped.sum() >= 3
+    for k in np.flatnonzero(stopped):
+        slowest = speeds[:, k].argmin()
+        assert speeds[slowest:, k].max() > 6.0, "a stopped car never got going again"
+    slowest_at = [speeds[:, k].argmin() for k in np.flatnonzero(stopped)]
+    assert slowest_at == sorted(slowest_at), "the wave should reach the cars further back later"
+
+
+def test_the_dense_highway_lets_traffic_in_during_the_episode():
+    env = mixed_traffic.parallel_env("dense-highway", terminate_on=[])
+    assert len(env.possible_agents) == 1 + 24 + 24
+    observations, _ = env.reset(seed=0)
+    assert len(env.agents) == 25
+    entered = []
+    for _ in range(100):
+        before = set(env.agents)
+        observations, rewards, terminations, _, infos = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
+        for name in set(env.agents) - before:
+            entered.append(name)
+            assert name in observations and name in rewards and not terminations[name]
+            assert infos[name]["speed"] > 15.0
+    assert len(entered) >= 10 and all(name.startswith("in") for name in entered)
+    env.reset(seed=0)
+    assert len(env.agents) == 25
