@@ -8,7 +8,8 @@ import sys
 
 import mixed_traffic
 
-COMMANDS = ["run", "train", "scenarios"]  # modules of mixed_traffic.commands, in the order --help lists them
+# Modules of mixed_traffic.commands, in the order --help lists them.
+COMMANDS = ["run", "train", "drivers", "drive", "scenarios"]
 
 
 def build_parser() -> argparse.ArgumentParser:
