@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from mixed_traffic.actions import N_ACTIONS
 from mixed_traffic.env.observe import EGO_OBS_SIZE
@@ -75,10 +76,24 @@ class ReplayBuffer:
         self.size, self.cursor = n, int(state["cursor"])
 
 
+class QNetwork(nn.Sequential):
+    """Q(s, .): 2 fully connected hidden layers of ``hidden`` units with ReLU (paper §V)."""
+
+    def __init__(self, hidden: int):
+        layers = [nn.Linear(EGO_OBS_SIZE, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU()]
+        super().__init__(*layers, nn.Linear(hidden, N_ACTIONS))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # F.linear on the layers' parameters: the same arithmetic as calling the layers in turn,
+        # without five module calls per forward (a third of this small network's time on the CPU).
+        first, _, second, _, last = self
+        x = torch.relu(F.linear(x, first.weight, first.bias))
+        x = torch.relu(F.linear(x, second.weight, second.bias))
+        return F.linear(x, last.weight, last.bias)
+
+
 def q_network(hidden: int) -> nn.Module:
-    return nn.Sequential(
-        nn.Linear(EGO_OBS_SIZE, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, N_ACTIONS)
-    )
+    return QNetwork(hidden)
 
 
 def double_dqn_targets(online: nn.Module, target: nn.Module, reward, next_obs, terminal, gamma: float):

@@ -40,7 +40,7 @@ def test_epsilon_anneals_linearly_over_1000_epochs_then_stays():
 
 def test_paper_architecture_and_hyperparameters():
     learner = make_learner("ddqn", mixed_traffic.load_scenario("paper-two-lane"))
-    layers = [m for m in learner.online if isinstance(m, nn.Linear)]
+    layers = [m for m in learner.online.modules() if isinstance(m, nn.Linear)]
     assert [(m.in_features, m.out_features) for m in layers] == [(12, 64), (64, 64), (64, 9)]
     c = learner.config
     assert (c.learning_rate, c.batch_size, c.gamma) == (1e-4, 256, 0.99)
