@@ -33,16 +33,14 @@ def main() -> None:
         load = timed(lambda name=name: load_scenario(name), args.repeat)
         env = mixed_traffic.parallel_env(name)
         seeds = iter(range(10**9))
-        reset = timed(lambda env=env: env.reset(seed=next(seeds)), args.repeat)
+        reset = timed(lambda env=env, seeds=seeds: env.reset(seed=next(seeds)), args.repeat)
         observations, _ = env.reset(seed=0)
         start, steps = time.perf_counter(), 0
         while env.agents and steps < 100:
             observations, *_ = env.step(env.with_mv_actions(observations, ego=4))
             steps += 1
         step = (time.perf_counter() - start) * 1000.0 / max(steps, 1)
-        print(
-            f"{name:<26} {load[0]:>12.2f} / {load[1]:>7.2f} {reset[0]:>13.2f} / {reset[1]:>7.2f} {step:>8.2f}"
-        )
+        print(f"{name:<26} {load[0]:>12.2f} / {load[1]:>7.2f} {reset[0]:>13.2f} / {reset[1]:>7.2f} {step:>8.2f}")
 
 
 if __name__ == "__main__":

@@ -131,3 +131,9 @@ def test_the_dense_highway_lets_traffic_in_during_the_episode():
     assert len(entered) >= 10 and all(name.startswith("in") for name in entered)
     env.reset(seed=0)
     assert len(env.agents) == 25
+
+
+def test_vehicles_that_enter_get_every_dict_from_their_first_step(recwarn):
+    parallel_api_test(mixed_traffic.parallel_env("dense-highway", terminate_on=[]), num_cycles=150)
+    messages = [str(w.message) for w in recwarn]
+    assert not [m for m in messages if "Live agent" in m or "dead last turn" in m], messages

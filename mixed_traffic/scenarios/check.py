@@ -12,6 +12,7 @@ from typing import Any
 
 from mixed_traffic.scenarios.distributions import Uniform, options, span
 from mixed_traffic.scenarios.model import Problem, Scenario
+from mixed_traffic.scenarios.parse import INVALID
 
 
 @dataclass(frozen=True)
@@ -22,35 +23,42 @@ class Start:
     x: Any  # [m]
 
 
+def ok(*values) -> bool:
+    """None of ``values`` failed its own check."""
+    return all(v is not INVALID for v in values)
+
+
 def check_template(d: dict) -> list[Problem]:
-    """Problems of a template whose keys have all passed their own checks."""
-    road = d["road"]
-    starts = [Start("the ego", "ego", d["ego"]["lane"], d["ego"]["x"])]
-    names = []
-    for i, mv in enumerate(d["mvs"]):
+    """Problems of a template; a key that failed its own check is left out of the checks it is part of."""
+    road, ego, vehicle = d["road"], d["ego"], d["vehicle"]
+    if not (ok(road, vehicle) and ok(road["lanes"], road["length"], road["lane_ends"], vehicle["length"])):
+        return []
+    starts, names, inflow = [], [], []
+    if ok(ego) and ok(ego["lane"], ego["x"]):
+        starts.append(Start("the ego", "ego", ego["lane"], ego["x"]))
+    for i, mv in enumerate(d["mvs"] if ok(d["mvs"]) else []):
         name = mv["name"] or f"mv_{i}"
-        names.append((f"mvs[{i}].name", name))
-        starts.append(Start(f"mv {name!r}", f"mvs[{i}]", mv["lane"], mv["x"]))
-    inflow = [(f"inflow[{i}]", stream) for i, stream in enumerate(d["inflow"])]
-    for i, stream in enumerate(d["inflow"]):
+        if ok(name):
+            names.append((f"mvs[{i}].name", name))
+        if ok(mv["lane"], mv["x"]):
+            starts.append(Start(f"mv {name!r}", f"mvs[{i}]", mv["lane"], mv["x"]))
+    for i, stream in enumerate(d["inflow"] if ok(d["inflow"]) else []):
         prefix = stream["name"] or f"in{i}"
-        names += [(f"inflow[{i}].name", f"{prefix}_{k}") for k in range(stream["slots"])]
-    reward, ego = d["reward"], d["ego"]
-    problems = []
-    if reward["v_target"] is not None and ego["target_speed"] is not None:
-        problems.append(Problem("ego.target_speed", "also given as reward.v_target; give one of the two"))
-    v_target = reward["v_target"] if reward["v_target"] is not None else ego["target_speed"]
-    v_max = reward["v_max"] if reward["v_max"] is not None else road["speed_limit"]
-    speeds = (reward["v_min"], 12.5 if v_target is None else v_target, v_max)
+        if ok(prefix, stream["slots"]):
+            names += [(f"inflow[{i}].name", f"{prefix}_{k}") for k in range(stream["slots"])]
+        if ok(stream["lane"], stream["x"]):
+            inflow.append((f"inflow[{i}]", stream["lane"], stream["x"]))
+    lane_ends = [(e["lane"], e["x"]) for e in road["lane_ends"] if ok(e["lane"], e["x"])]
+    problems, speeds = [], None
+    reward = d["reward"]
+    if ok(reward, ego) and ok(*reward.values(), ego["target_speed"], road["speed_limit"]):
+        if reward["v_target"] is not None and ego["target_speed"] is not None:
+            problems.append(Problem("ego.target_speed", "also given as reward.v_target; give one of the two"))
+        v_target = reward["v_target"] if reward["v_target"] is not None else ego["target_speed"]
+        v_max = reward["v_max"] if reward["v_max"] is not None else road["speed_limit"]
+        speeds = (reward["v_min"], 12.5 if v_target is None else v_target, v_max)
     return problems + check_common(
-        road["lanes"],
-        road["length"],
-        [(e["lane"], e["x"]) for e in road["lane_ends"]],
-        d["vehicle"]["length"],
-        starts,
-        [(path, s["lane"], s["x"]) for path, s in inflow],
-        names,
-        speeds,
+        road["lanes"], road["length"], lane_ends, vehicle["length"], starts, inflow, names, speeds
     )
 
 
@@ -124,6 +132,8 @@ def check_common(n_lanes, length, lane_ends, vehicle_length, starts, inflow, nam
             taken = seen.get(name, "the ego")
             problems.append(Problem(path, f"name {name!r} is taken (by {taken}); names must be unique"))
         seen.setdefault(name, path)
+    if speeds is None:
+        return problems
     v_min, v_target, v_max = speeds
     if not span(v_min)[1] < span(v_target)[0] <= span(v_target)[1] < span(v_max)[0]:
         problems.append(

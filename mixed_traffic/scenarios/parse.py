@@ -43,10 +43,9 @@ def parse(text: str, source: str, base_dir: Path | None = None) -> Template:
         raise ScenarioError(source=source, problems=[Problem("", f"not valid TOML: {error}")]) from None
     checker = Checker(source, base_dir)
     resolved = checker.file(data)
-    if not checker.problems:
-        from mixed_traffic.scenarios.check import check_template
+    from mixed_traffic.scenarios.check import check_template
 
-        checker.problems.extend(check_template(resolved))
+    checker.problems.extend(check_template(resolved))
     if checker.problems:
         raise ScenarioError(source=source, problems=checker.problems)
     return Template(resolved, source, checker.schema, checker.random)
@@ -116,7 +115,8 @@ class Checker:
         keys = [FORMAT.child(n) for n in order] + [k for k in FORMAT.keys if k.name not in order]
         self.unknown(data, FORMAT, "")
         out = {}
-        for key in keys:
+        out["schema"] = self.schema
+        for key in keys[1:]:
             out[key.name] = self.child(data, key, key.name)
             if key.name == "driver" and out["driver"] is not INVALID:
                 self.default_driver = out["driver"]

@@ -90,7 +90,7 @@ def _driver() -> dict:
 def reference_markdown() -> str:
     """The key reference of ``docs/scenarios.md``: one table per TOML table."""
     lines = [REFERENCE_START, ""]
-    lines += _section("Top level", [k for k in FORMAT.keys if k.kind not in ("table", "tables", "profiles")], "")
+    lines += _section("Top level", [k for k in FORMAT.keys if k.kind not in ("table", "tables")], "")
     for key in FORMAT.keys:
         if key.kind in ("table", "tables"):
             lines += _table_section(key, key.name)
