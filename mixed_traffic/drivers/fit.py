@@ -34,7 +34,7 @@ import dataclasses
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -96,7 +96,6 @@ class FitResult:
     identification: dict[str, Identification]  # the seven names and "k"
     start_log_likelihoods: tuple[float, ...]  # the optimum reached from each start
     change_share: float  # share of C among the decisions
-    extra: dict = field(default_factory=dict, compare=False)
 
     def probability(self, data: DecisionData) -> np.ndarray:
         """P(C) for each situation of ``data``."""

@@ -13,7 +13,7 @@ from mixed_traffic.drivers.profile import DriverProfile, load_profile, save_prof
 from mixed_traffic.regret import FitResult, RegretParams, decision_boundary, fit, net_advantage
 
 TRUE = RegretParams()  # the Table I driver
-NOISE = 2.0  # P(C) = sigmoid(2 e_ck): the true parameters get about 94% of decisions right
+NOISE = 2.0  # P(C) = sigmoid(2 e_ck): the true parameters get about 97% of sampled decisions right
 V_F = np.linspace(5.56, 16.67, 200)  # [m/s] the plotted range of `drivers plot` (its defaults)
 
 
