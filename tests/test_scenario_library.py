@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import mixed_traffic
 from mixed_traffic.actions import KEEP_LANE, action_index
@@ -137,3 +137,17 @@ def test_vehicles_that_enter_get_every_dict_from_their_first_step(recwarn):
     parallel_api_test(mixed_traffic.parallel_env("dense-highway", terminate_on=[]), num_cycles=150)
     messages = [str(w.message) for w in recwarn]
     assert not [m for m in messages if "Live agent" in m or "dead last turn" in m], messages
+
+
+@pytest.mark.parametrize("name", ["paper-random", "dense-highway"])
+def test_a_randomised_scenario_replays_a_seed_exactly(name):
+    parallel_seed_test(lambda: mixed_traffic.parallel_env(name), num_cycles=60)
+
+
+def test_overrides_apply_to_every_draw_of_a_family():
+    env = mixed_traffic.parallel_env("paper-random", time_limit=3.0, terminate_on=["collision"])
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        assert env.scenario.time_limit == 3.0 and env.scenario.terminate_on == ["collision"]
+    with pytest.raises(mixed_traffic.ScenarioError, match="terminate_on"):
+        mixed_traffic.parallel_env("paper-random", terminate_on=["boredom"])

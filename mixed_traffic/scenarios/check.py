@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mixed_traffic.scenarios.distributions import Uniform, options, span
-from mixed_traffic.scenarios.model import Problem, Scenario
+from mixed_traffic.scenarios.model import TERMINATIONS, Problem, Scenario
 from mixed_traffic.scenarios.parse import INVALID
 
 
@@ -76,6 +76,9 @@ def check_scenario(s: Scenario) -> list[Problem]:
         )
         if not value > 0
     ]
+    unknown = [reason for reason in s.terminate_on if reason not in TERMINATIONS]
+    if unknown:
+        problems.append(Problem("terminate_on", f"got {unknown}, expected any of {', '.join(TERMINATIONS)}"))
     if s.decision_steps < 1:
         problems.append(Problem("decision_steps", f"decision_steps must be >= 1, got {s.decision_steps}"))
     starts = [Start("the ego", "ego", s.ego.lane, s.ego.x)]
