@@ -61,6 +61,9 @@ def test_render_writes_a_png_of_the_start_and_a_gif_of_an_episode(tmp_path, caps
     assert main(["scenarios", "render", "paper-two-lane", "--out", str(gif), "--max-steps", "12"]) == 0
     picture = np.asarray(Image.open(png).convert("RGB"))
     assert picture.shape[1] == 960 and len(np.unique(picture.reshape(-1, 3), axis=0)) > 3
+    assert main(["scenarios", "render", "lane-drop", "--out", str(png), "--view", "ego"]) == 0
+    strip = np.asarray(Image.open(png)).shape[0]
+    assert picture.shape[0] == 5 * strip  # the whole 500 m road: five strips of 120 m
     animation = Image.open(gif)
     assert animation.n_frames == 13
     assert "13 frames" in capsys.readouterr().out

@@ -15,6 +15,7 @@ from mixed_traffic.scenarios.export import scenario_to_file, to_toml
 from mixed_traffic.scenarios.reference import json_schema, reference_markdown
 
 GIF_FPS = 10  # frames per second of an animation (one frame per decision, 0.2 s of traffic)
+STRIP_MARGIN = 10.0  # [m] a whole-road picture's strips overlap by this much
 
 
 def cmd_list(args) -> int:
@@ -62,18 +63,28 @@ def cmd_render(args) -> int:
     if out.suffix.lower() not in (".png", ".gif"):
         raise CommandError(f"--out must end in .png (the start) or .gif (an episode), got {args.out!r}")
     env = mixed_traffic.parallel_env(args.scenario, render_mode="rgb_array")
-    observations, _ = env.reset(seed=args.seed)
-    frames = [env.render()]
+    observations, infos = env.reset(seed=args.seed)
+    view = args.view or ("road" if out.suffix.lower() == ".png" else "ego")
+    frames = [whole_road(env, infos) if view == "road" else env.render()]
     if out.suffix.lower() == ".gif":
         for _ in range(args.max_steps):
             if not env.agents:
                 break
-            observations, *_ = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
-            frames.append(env.render())
+            observations, _, _, _, infos = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
+            frames.append(whole_road(env, infos) if view == "road" else env.render())
     env.close()
     write_image(frames, out)
     print(f"{out}: {len(frames)} frame{'s' if len(frames) > 1 else ''} of {env.scenario.name} (seed {args.seed})")
     return 0
+
+
+def whole_road(env, infos: dict) -> np.ndarray:
+    """The whole road as a column of strips, each one ``VIEW_LENGTH`` metres, start at the top."""
+    from mixed_traffic.env.render import VIEW_LENGTH, Renderer
+
+    renderer = Renderer(env.scenario, "rgb_array", env.metadata["render_fps"])
+    starts = np.arange(-STRIP_MARGIN, env.scenario.road.length + STRIP_MARGIN, VIEW_LENGTH - STRIP_MARGIN)
+    return np.concatenate([renderer.draw(env.world, infos, env.agents, x0=float(x0)) for x0 in starts], axis=0)
 
 
 def write_image(frames: list[np.ndarray], out: Path) -> None:
@@ -119,6 +130,11 @@ def register(commands) -> None:
     p.add_argument("--out", required=True, metavar="FILE", help="FILE.png or FILE.gif")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: %(default)s)")
     p.add_argument("--max-steps", type=int, default=300, help="decisions at most in a GIF (default: %(default)s)")
+    p.add_argument(
+        "--view",
+        choices=["road", "ego"],
+        help="the whole road in strips (default for a PNG) or 120 m around the ego (default for a GIF)",
+    )
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("schema", help="the JSON Schema of the format (for editors), or its reference in Markdown")

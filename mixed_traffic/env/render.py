@@ -55,11 +55,14 @@ class Renderer:
             int(round((self.scenario.road.width + MARGIN - y) * PIXELS_PER_METRE)),
         )
 
-    def draw(self, world, infos: dict, names: list[str] | None = None):
-        """One frame; ``names``: the agent of each world vehicle (default: the ego, then the scenario's MVs)."""
+    def draw(self, world, infos: dict, names: list[str] | None = None, x0: float | None = None):
+        """One frame; ``names``: the agent of each world vehicle (default: the ego, then the scenario's MVs).
+
+        ``x0`` [m]: the road's x at the frame's left edge (default: follow the ego).
+        """
         pg, road, surface = self.pygame, self.scenario.road, self.surface
         state = world.state()
-        x0 = state.x[0] - BEHIND
+        x0 = state.x[0] - BEHIND if x0 is None else x0
         surface.fill(COLOURS["grass"])
         top_left = self._to_pixels(x0, road.width, x0)
         pg.draw.rect(surface, COLOURS["road"], (*top_left, self.size[0], int(road.width * PIXELS_PER_METRE)))
@@ -79,8 +82,10 @@ class Renderer:
         pg.draw.line(surface, COLOURS["marking"], (end, top_left[1]), (end, self._to_pixels(0, 0, x0)[1]), 3)
         names = names or ["ego", *(mv.name for mv in self.scenario.mvs)]
         for end in road.lane_ends:  # a dropped lane is grass beyond its end
-            corner = self._to_pixels(end.x, (end.lane + 1) * road.lane_width, x0)
-            pg.draw.rect(surface, COLOURS["grass"], (*corner, self.size[0], int(road.lane_width * PIXELS_PER_METRE)))
+            left, top = self._to_pixels(end.x, (end.lane + 1) * road.lane_width, x0)
+            left = max(left, 0)
+            height = road.lane_width * PIXELS_PER_METRE
+            pg.draw.rect(surface, COLOURS["grass"], (left, top, self.size[0] - left, height))
         for i in range(world.n_vehicles):
             info = infos[names[i]]
             crashed = info["collision"] or info["off_road"]
