@@ -23,7 +23,6 @@ Learners are found by name through the ``mixed_traffic.learners`` entry-point gr
 from __future__ import annotations
 
 import os
-import tempfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from importlib.metadata import entry_points
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from mixed_traffic.env.snapshot import TrafficSnapshot
+from mixed_traffic.fileio import atomic_write
 from mixed_traffic.scenario import Scenario
 
 ENTRY_POINT_GROUP = "mixed_traffic.learners"
@@ -123,22 +123,6 @@ def read_checkpoint(path: str | os.PathLike) -> Any:
             f"checkpoint {path} is truncated or corrupted ({reason[:200]}); "
             "delete it to start afresh, or restore it from a copy"
         ) from None
-
-
-def atomic_write(path: str | os.PathLike, write) -> None:
-    """Call ``write(binary_handle)`` on a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def learner_names() -> list[str]:

@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 import mixed_traffic
-from mixed_traffic.learner import Learner, Transition, atomic_write, make_learner, read_checkpoint
+from mixed_traffic.fileio import atomic_write, atomic_write_text
+from mixed_traffic.learner import Learner, Transition, make_learner, read_checkpoint
 
 EVAL_SEED_BASE = 1_000_000_000
 TRAIN_SEED_STRIDE = 100_000
@@ -269,7 +270,7 @@ def train(
 
 
 def write_json(path: Path, data) -> None:
-    atomic_write(path, lambda handle: handle.write((json.dumps(data, indent=2) + "\n").encode()))
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def read_jsonl(path: str | os.PathLike) -> list[dict]:

@@ -27,12 +27,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from mixed_traffic.drivers.regret import RegretParams
+from mixed_traffic.fileio import atomic_write_text
 
 PROFILE_SCHEMA = 1
 PROFILE_KIND = "driver-profile"
@@ -115,16 +115,7 @@ def profile_toml(profile: DriverProfile) -> str:
 
 def save_profile(profile: DriverProfile, path: str | os.PathLike, extra_toml: str = "") -> None:
     """Write a profile atomically (a temporary file, then a rename); ``extra_toml`` is appended."""
-    path = Path(path)
-    text = profile_toml(profile) + (("\n" + extra_toml) if extra_toml else "")
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, profile_toml(profile) + (("\n" + extra_toml) if extra_toml else ""))
 
 
 def _quote(text: str) -> str:
