@@ -9,7 +9,7 @@ import sys
 import mixed_traffic
 
 # Modules of mixed_traffic.commands, in the order --help lists them.
-COMMANDS = ["run", "train", "drivers", "drive", "scenarios"]
+COMMANDS = ["run", "train", "drivers", "drive", "scenarios", "evaluate", "leaderboard"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,97 @@
+"""One evaluation episode: the ego's learner drives, and the harness records what scoring needs.
+
+Besides :func:`mixed_traffic.training.play_episode`'s figures, an episode records its
+headway violations (decisions with ``reward_parts["headway"] < 0``), its MV-MV collisions
+and those of them near the ego (:data:`NEAR_EGO_RANGE`, :data:`NEAR_EGO_WINDOW`), and a
+fingerprint of its trajectory (first observation, the ego's actions, outcome and return) to tell distinct episodes
+from repeats.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import numpy as np
+
+from mixed_traffic.actions import N_ACTIONS
+from mixed_traffic.learner import Learner, Transition
+from mixed_traffic.training import outcome_of
+
+NEAR_EGO_RANGE = 10.0  # [m] centre to centre: the ego is "near" an MV within this distance
+NEAR_EGO_WINDOW = 2.0  # [s] an MV-MV collision counts as ego-caused if the ego was near one of the two this recently
+
+
+class InvalidAction(ValueError):
+    """A learner returned something that is not an action index in 0..8."""
+
+
+def checked_action(action: Any) -> int:
+    if isinstance(action, bool) or not isinstance(action, (int, np.integer)) or not 0 <= int(action) < N_ACTIONS:
+        raise InvalidAction(f"act() returned {action!r:.60}; an action is an int in 0..{N_ACTIONS - 1}")
+    return int(action)
+
+
+class _NearEgo:
+    """When each MV was last within NEAR_EGO_RANGE of the ego."""
+
+    def __init__(self):
+        self.last_near: dict[str, float] = {}
+
+    def update(self, snapshot) -> None:
+        distance = np.hypot(snapshot.x[1:] - snapshot.x[0], snapshot.y[1:] - snapshot.y[0])
+        for i in np.flatnonzero(distance < NEAR_EGO_RANGE):
+            self.last_near[snapshot.names[i + 1]] = snapshot.time
+
+    def involved(self, pair: tuple[str, str], now: float) -> bool:
+        return any(now - self.last_near.get(mv, -np.inf) <= NEAR_EGO_WINDOW for mv in pair)
+
+
+def evaluate_episode(env, learner: Learner, seed: int, explore: bool = False) -> dict[str, Any]:
+    """Play one episode with env seed ``seed``; return its record (plain JSON values).
+
+    Greedy by default; with ``explore`` (the training track) the learner also observes
+    and updates after every decision, as in :func:`mixed_traffic.training.play_episode`.
+    """
+    observation, info = env.reset(seed=seed)
+    trace = hashlib.sha1(np.asarray(observation, dtype=np.float32).tobytes())
+    near = _NearEgo()
+    near.update(env.snapshot())
+    actions = bytearray()
+    total, steps, speeds, headway = 0.0, 0, 0.0, 0
+    mv_pairs: set[tuple[str, str]] = set()
+    caused: set[tuple[str, str]] = set()
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = checked_action(learner.act(observation, env.snapshot(), explore=explore))
+        next_observation, reward, terminated, truncated, info = env.step(action)
+        if explore:
+            learner.observe(Transition(observation, action, reward, next_observation, terminated))
+            learner.update()
+        observation = next_observation
+        snapshot = env.snapshot()
+        for pair in map(tuple, info["mv_collisions"]):
+            if pair not in mv_pairs and near.involved(pair, snapshot.time):
+                caused.add(pair)
+            mv_pairs.add(pair)
+        near.update(snapshot)
+        actions.append(action)
+        total += reward
+        speeds += info["speed"]
+        headway += info["reward_parts"]["headway"] < 0
+        steps += 1
+    outcome = outcome_of(info, truncated)
+    trace.update(bytes(actions) + f"{outcome} {total:.6f}".encode())
+    return {
+        "seed": seed,
+        "outcome": outcome,
+        "return": round(total, 6),
+        "steps": steps,
+        "mean_speed": round(speeds / max(steps, 1), 6),
+        "progress": round(info["progress"], 6),
+        "headway_violations": headway,
+        "mv_collisions": len(mv_pairs),
+        "ego_caused_mv_collisions": len(caused),
+        "collided_with": info["collided_with"] or None,
+        "fingerprint": trace.hexdigest()[:16],
+    }

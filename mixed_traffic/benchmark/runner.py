@@ -1,0 +1,201 @@
+"""Evaluating a submission on a suite: the task grid, the workers, the merged results.
+
+The grid depends only on the suite and the narrowing asked for, never on the number of
+workers: per scenario, its first ``probe_episodes`` seeds are one task; a deterministic
+scenario whose probe gave one and the same episode every time is scored as that one
+distinct episode; the other scenarios go on in rounds (see :mod:`~mixed_traffic.benchmark.suite`),
+each round's seeds in tasks of ``chunk_episodes``, until their interval is narrow enough.
+Records are merged in seed order, so results are byte-identical for
+any number of workers, locally or on Ray. Wall times go to a separate timing record.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import mixed_traffic
+from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
+from mixed_traffic.benchmark.scoring import score_overall, score_scenario
+from mixed_traffic.benchmark.stats import wilson
+from mixed_traffic.benchmark.submission import Submission
+from mixed_traffic.benchmark.suite import Suite, SuiteError
+from mixed_traffic.scenario import load_template
+from mixed_traffic.training import train_seed
+
+RESULTS_FORMAT = 1
+TRACKS = ("deployment", "training")
+Progress = Callable[[int, int], None]  # (episodes done, episodes planned)
+
+
+class Executor:
+    """Runs lists of tasks for one submission; local (:class:`SandboxPool`) or on Ray."""
+
+    def __init__(self, submission: Submission, workers: int, limits: Limits, ray_address: str | bool | None):
+        self.submission, self.workers, self.limits, self.ray_address = submission, workers, limits, ray_address
+        self.pool = None
+
+    def __enter__(self) -> Executor:
+        if self.ray_address is None:
+            self.pool = SandboxPool(self.submission, self.workers, self.limits)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.close()
+
+    def run(self, tasks: list[Task], on_record) -> list[list[dict]]:
+        if self.pool is not None:
+            return self.pool.run(tasks, on_record)
+        from mixed_traffic.benchmark.ray_runner import run_on_ray
+
+        return run_on_ray(self.submission, tasks, self.limits, self.ray_address, on_record)
+
+
+def git_commit() -> str:
+    """The commit of the source tree the package runs from, or "unknown"."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(mixed_traffic.__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def evaluate(
+    submission: Submission,
+    suite: Suite,
+    track: str = "deployment",
+    workers: int = 1,
+    ray_address: str | bool | None = None,
+    scenarios: list[str] | None = None,
+    episodes: int | None = None,
+    limits: Limits = Limits(),
+    progress: Progress = lambda done, total: None,
+) -> tuple[dict, dict]:
+    """``(results, timing)``. ``scenarios`` / ``episodes`` narrow the run (results say so).
+
+    ``ray_address``: None runs locally; True or "" starts or joins a local Ray; a string joins
+    that cluster. Raises :class:`SubmissionError` when the submission fails.
+    """
+    if track not in TRACKS:
+        raise SuiteError(f"unknown track {track!r}; tracks: {', '.join(TRACKS)}")
+    started = time.perf_counter()
+    with Executor(submission, workers, limits, ray_address) as executor:
+        if track == "deployment":
+            body = _deployment(executor, suite, scenarios, episodes, progress)
+        else:
+            body = _training(executor, suite, episodes, progress)
+    full = not scenarios and episodes is None
+    results = {
+        "format": RESULTS_FORMAT,
+        "suite": suite.version,
+        "track": track,
+        "complete": full,
+        "narrowed": None if full else {"scenarios": scenarios or None, "episodes": episodes},
+        "package_version": mixed_traffic.__version__,
+        "commit": git_commit(),
+        "submission": submission.describe(),
+        **body,
+    }
+    timing = {
+        "submission": submission.name,
+        "wall_seconds": round(time.perf_counter() - started, 3),
+        "workers": workers,
+        "ray": ray_address is not None,
+    }
+    return results, timing
+
+
+def _deployment(executor: Executor, suite: Suite, names, episodes, progress: Progress) -> dict:
+    names = list(names or suite.names)
+    seeds = {n: suite.scenario(n).seeds(episodes) for n in names}
+    counter = _Counter(sum(len(v) for v in seeds.values()), progress)
+    probe = [Task(n, tuple(seeds[n][: suite.probe_episodes])) for n in names]
+    records = dict(zip(names, executor.run(probe, counter.tick), strict=True))
+    deterministic = {n: _one_episode(n, records[n], suite.probe_episodes) for n in names}
+    while True:
+        rest = []
+        for n in names:
+            more = 0 if deterministic[n] else _more_episodes(records[n], len(seeds[n]), suite)
+            if more == 0:
+                counter.drop(len(seeds[n]) - len(records[n]))
+                seeds[n] = seeds[n][: len(records[n])]
+            upcoming = seeds[n][len(records[n]) : len(records[n]) + more]
+            for i in range(0, len(upcoming), suite.chunk_episodes):
+                rest.append(Task(n, tuple(upcoming[i : i + suite.chunk_episodes])))
+        if not rest:
+            break
+        for task, got in zip(rest, executor.run(rest, counter.tick), strict=True):
+            records[task.scenario].extend(got)
+    scored = {}
+    for n in names:
+        distinct = records[n][:1] if deterministic[n] else records[n]
+        scored[n] = {"seeds": seeds[n], **score_scenario(distinct, len(records[n]), deterministic[n])}
+    return {"overall": score_overall(scored), "scenarios": scored}
+
+
+def _more_episodes(records: list[dict], available: int, suite: Suite) -> int:
+    """How many more seeds a scenario plays: up to min_episodes, then steps while the interval is wide."""
+    n = len(records)
+    if n >= available:
+        return 0
+    if n < suite.min_episodes:
+        return min(suite.min_episodes, available) - n
+    low, high = wilson(sum(r["outcome"] == "collision" for r in records), n)
+    return min(suite.step_episodes, available - n) if (high - low) / 2 > suite.target_half_width else 0
+
+
+def _one_episode(name: str, records: list[dict], probe: int) -> bool:
+    """A fixed scenario whose probe seeds all gave the very same episode."""
+    if len(records) < probe or load_template(name).is_random:
+        return False
+    return len({r["fingerprint"] for r in records}) == 1
+
+
+def _training(executor: Executor, suite: Suite, epochs, progress: Progress) -> dict:
+    track = suite.training
+    if epochs is not None:
+        track = replace(track, epochs=min(epochs, track.epochs))
+    tasks = [
+        Task(track.scenario, tuple(train_seed(s, e) for e in range(track.epochs)), training_seed=s) for s in track.seeds
+    ]
+    counter = _Counter(track.epochs * len(tasks), progress)
+    runs = executor.run(tasks, counter.tick)
+    records = [r for run in runs for r in run]
+    scored = {"seeds": [r["seed"] for r in records], **score_scenario(records, len(records), False)}
+    scored.pop("episode_records")
+    per_seed = {
+        str(s): {
+            "collisions": sum(r["outcome"] == "collision" for r in run),
+            "off_roads": sum(r["outcome"] == "off-road" for r in run),
+            "outcome": [r["outcome"] for r in run],
+            "return": [r["return"] for r in run],
+        }
+        for s, run in zip(track.seeds, runs, strict=True)
+    }
+    training = {"scenario": track.scenario, "epochs": track.epochs, "seeds": list(track.seeds), "per_seed": per_seed}
+    scenarios = {track.scenario: scored}
+    return {"overall": score_overall(scenarios), "scenarios": scenarios, "training": training}
+
+
+class _Counter:
+    def __init__(self, total: int, progress: Progress):
+        self.done, self.total, self.progress = 0, total, progress
+        progress(0, total)
+
+    def tick(self, record=None) -> None:
+        self.done += 1
+        self.progress(self.done, self.total)
+
+    def drop(self, n: int) -> None:
+        self.total -= n
+        self.progress(self.done, self.total)

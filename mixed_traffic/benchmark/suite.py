@@ -1,0 +1,107 @@
+"""Versioned evaluation suites: which scenarios, which seeds, how many episodes.
+
+A suite is data: once published, its scenarios, seeds and episode counts never change
+(a new suite gets a new version). Seeds start at :data:`SEED_BASE` = 10^10, above every
+training seed (``seed * 100_000 + epoch``) and every in-training evaluation seed
+(``10^9 + seed * 1_000 + episode``), so no training run has seen an evaluation episode.
+
+Episodes: a scenario plays ``min_episodes`` seeds, then ``step_episodes`` more at a time
+until the Wilson 95% interval of its collision ratio is at most +-``target_half_width``
+or it reaches ``episodes`` = 1000 seeds, where the interval is at most +-3.1 points (its
+worst case, p = 0.5). The rule reads only results, so the seeds played do not depend on
+the number of workers. A fixed scenario whose first ``probe_episodes`` seeds all give one
+and the same episode (a deterministic policy) is scored as that one distinct episode:
+more seeds would repeat it, not add information (see ``docs/benchmark.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mixed_traffic.scenario import builtin_names
+
+SEED_BASE = 10**10  # first evaluation seed; training seeds stay far below
+SCENARIO_SEED_STRIDE = 10**6  # seeds of the j-th scenario of a suite start at SEED_BASE + j * stride
+
+
+class SuiteError(ValueError):
+    """An unknown suite, or a suite that names a scenario this installation lacks."""
+
+
+@dataclass(frozen=True)
+class SuiteScenario:
+    name: str  # a built-in scenario
+    first_seed: int  # env seed of episode 0
+    episodes: int  # seeds of the scenario: the most it plays
+
+    def seeds(self, episodes: int | None = None) -> list[int]:
+        n = self.episodes if episodes is None else min(episodes, self.episodes)
+        return [self.first_seed + i for i in range(n)]
+
+
+@dataclass(frozen=True)
+class TrainingTrack:
+    """The training-safety track: the harness trains the learner and counts its collisions."""
+
+    scenario: str = "paper-two-lane"
+    epochs: int = 1500  # the paper's training length
+    seeds: tuple[int, ...] = (0, 1, 2)  # the same seeds as ``mixed-traffic reproduce``
+
+
+@dataclass(frozen=True)
+class Suite:
+    version: str
+    scenarios: tuple[SuiteScenario, ...]
+    probe_episodes: int = 10  # seeds played before deciding a scenario gives only one distinct episode
+    min_episodes: int = 200  # seeds every scenario with distinct episodes plays
+    step_episodes: int = 100  # seeds added per round while the interval is too wide
+    target_half_width: float = 0.03  # Wilson 95% half-width at which a scenario stops
+    chunk_episodes: int = 50  # seeds per task of the evaluation grid
+    training: TrainingTrack = TrainingTrack()
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self.scenarios]
+
+    def scenario(self, name: str) -> SuiteScenario:
+        for s in self.scenarios:
+            if s.name == name:
+                return s
+        raise SuiteError(f"suite {self.version} has no scenario {name!r}; it has: {', '.join(self.names)}")
+
+    def check(self) -> None:
+        """Raise :class:`SuiteError` if a scenario of the suite is not installed."""
+        missing = [n for n in self.names if n not in builtin_names()]
+        if missing:
+            raise SuiteError(
+                f"suite {self.version} needs scenarios this installation lacks: {', '.join(missing)} "
+                f"(installed: {', '.join(builtin_names())})"
+            )
+
+
+def _suite(version: str, names: list[str], episodes: int = 1000, **settings) -> Suite:
+    specs = tuple(SuiteScenario(n, SEED_BASE + j * SCENARIO_SEED_STRIDE, episodes) for j, n in enumerate(names))
+    return Suite(version, specs, **settings)
+
+
+# Append-only within a version: the j-th name's seeds depend on j.
+V1_SCENARIOS = [
+    "paper-two-lane",
+    "paper-random",
+    "paper-two-lane-mirrored",
+    "dense-highway",
+    "heterogeneous-drivers",
+    "stop-and-go",
+    "lane-drop",
+]
+
+SUITES = {"v1": _suite("v1", V1_SCENARIOS)}
+
+
+def get_suite(version: str) -> Suite:
+    """The suite ``version`` (``"v1"``), checked against the installed scenarios."""
+    if version not in SUITES:
+        raise SuiteError(f"unknown suite {version!r}; suites: {', '.join(SUITES)}")
+    suite = SUITES[version]
+    suite.check()
+    return suite

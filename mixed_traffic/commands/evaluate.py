@@ -1,0 +1,116 @@
+"""``mixed-traffic evaluate``: score submissions on a benchmark suite (``docs/benchmark.md``)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from mixed_traffic.cli import CommandError
+
+
+def _out_path(out: str, name: str, track: str, batch: bool) -> Path:
+    if not batch and out.endswith(".json"):
+        return Path(out)
+    suffix = "" if track == "deployment" else f".{track}"
+    return Path(out) / f"{name}{suffix}.json"
+
+
+def _bar(name: str, show: bool):
+    from tqdm import tqdm
+
+    bar = tqdm(desc=name, unit="episode", dynamic_ncols=True, disable=not show, file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    return bar, progress
+
+
+def evaluate_one(target: str, args, batch: bool) -> Path:
+    """Evaluate one submission and write its results; a failure raises CommandError."""
+    from mixed_traffic.benchmark import (
+        Limits,
+        SubmissionError,
+        SuiteError,
+        evaluate,
+        find_submission,
+        get_suite,
+        load_submission,
+        timing_path,
+        write_results,
+    )
+
+    try:
+        suite = get_suite(args.suite)
+        submission = load_submission(find_submission(target, args.submissions))
+        for name in args.scenarios or ():
+            suite.scenario(name)
+        out = _out_path(args.out, submission.name, args.track, batch)
+        bar, progress = _bar(submission.name, not args.no_progress)
+        try:
+            results, timing = evaluate(
+                submission,
+                suite,
+                track=args.track,
+                workers=args.workers,
+                ray_address=args.ray,
+                scenarios=args.scenarios,
+                episodes=args.episodes,
+                limits=Limits(episode_seconds=args.episode_timeout, memory_mb=args.memory_mb),
+                progress=progress,
+            )
+        finally:
+            bar.close()
+    except (SubmissionError, SuiteError) as error:
+        raise CommandError(str(error)) from None
+    except RuntimeError as error:  # ray missing, or failing to start
+        raise CommandError(str(error).strip().splitlines()[0]) from None
+    write_results(out, results)
+    write_results(timing_path(out), timing)
+    return out
+
+
+def cmd_evaluate(args) -> int:
+    if args.episodes is not None and args.episodes < 1:
+        raise CommandError("--episodes must be at least 1")
+    batch = len(args.submission) > 1
+    if batch and args.out.endswith(".json"):
+        raise CommandError("with several submissions, --out is a folder (each gets NAME.json there)")
+    failed = 0
+    for target in args.submission:
+        try:
+            out = evaluate_one(target, args, batch)
+        except CommandError as error:
+            if not batch:
+                raise
+            print(f"mixed-traffic: error: {error}", file=sys.stderr)
+            failed += 1
+            continue
+        print(f"{target}: results in {out}")
+    return 2 if failed else 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "evaluate",
+        help="score submissions on a benchmark suite",
+        description="Evaluate submissions (names under --submissions, or folders) on a suite; "
+        "see docs/benchmark.md. A failing submission is reported and the batch goes on.",
+    )
+    p.add_argument("submission", nargs="+", help="submission name(s) or folder(s)")
+    p.add_argument("--suite", default="v1", help="suite version (default: v1)")
+    p.add_argument("--track", choices=["deployment", "training"], default="deployment")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
+    p.add_argument(
+        "--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the tasks on Ray (local, or ADDRESS)"
+    )
+    p.add_argument("--scenarios", nargs="+", metavar="NAME", help="only these scenarios (a quick look)")
+    p.add_argument("--episodes", type=int, help="at most N seeds per scenario, N epochs in training (a quick look)")
+    p.add_argument("--out", default="results.json", help="results file, or a folder with several submissions")
+    p.add_argument("--submissions", default="leaderboard/submissions", help="where submission names are looked up")
+    p.add_argument("--episode-timeout", type=float, default=120.0, help="[s] wall clock allowed per episode")
+    p.add_argument("--memory-mb", type=int, default=4096, help="[MiB] address space of each worker")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_evaluate)

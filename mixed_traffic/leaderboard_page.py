@@ -1,0 +1,156 @@
+"""The leaderboard's static page: one HTML file, its table sortable by a few lines of inline JS."""
+
+from __future__ import annotations
+
+from mixed_traffic.benchmark.scoring import RANKING_RULE
+from mixed_traffic.leaderboard import COLUMNS, Board, Entry, _fmt, _training_cell, escape
+
+STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; }
+th, td { border: 1px solid #ccc; padding: 0.3em 0.6em; text-align: right; }
+th { background: #f0f0f0; cursor: pointer; user-select: none; }
+td.name, th.name { text-align: left; }
+th[aria-sort="ascending"]::after { content: " \\25B2"; }
+th[aria-sort="descending"]::after { content: " \\25BC"; }
+.ci { color: #777; font-size: 0.85em; }
+"""
+
+SCRIPT = """
+document.querySelectorAll("table.sortable").forEach(function (table) {
+  table.querySelectorAll("th").forEach(function (th, column) {
+    th.addEventListener("click", function () {
+      var ascending = th.getAttribute("aria-sort") !== "ascending";
+      table.querySelectorAll("th").forEach(function (other) { other.removeAttribute("aria-sort"); });
+      th.setAttribute("aria-sort", ascending ? "ascending" : "descending");
+      var body = table.tBodies[0];
+      var rows = Array.prototype.slice.call(body.rows);
+      rows.sort(function (a, b) {
+        var x = a.cells[column].dataset.sort, y = b.cells[column].dataset.sort;
+        var nx = parseFloat(x), ny = parseFloat(y);
+        var order = (isNaN(nx) || isNaN(ny)) ? x.localeCompare(y) : nx - ny;
+        return ascending ? order : -order;
+      });
+      rows.forEach(function (row) { body.appendChild(row); });
+    });
+  });
+});
+"""
+
+
+def _cell(text: str, sort, css: str = "") -> str:
+    cls = f' class="{css}"' if css else ""
+    return f'<td{cls} data-sort="{escape(sort)}">{text}</td>'
+
+
+def _row(rank: int, e: Entry) -> str:
+    o = e.results["overall"]
+    low, high = o["collision_ratio_ci95"]
+    link = e.results["submission"].get("link")
+    name = f'<a href="{escape(link)}">{escape(e.name)}</a>' if link else escape(e.name)
+    cells = [_cell(str(rank), rank), _cell(name, e.name, "name")]
+    for key, _, kind in COLUMNS:
+        text = escape(_fmt(o[key], kind))
+        if key == "collision_ratio":
+            text += f' <span class="ci">[{_fmt(low, "pct")}, {_fmt(high, "pct")}]</span>'
+        cells.append(_cell(text, o[key]))
+    training = e.training["overall"]["collision_ratio"] if e.training else -1
+    cells.append(_cell(escape(_training_cell(e)), training))
+    return f'<tr data-name="{escape(e.name)}">' + "".join(cells) + "</tr>"
+
+
+def _table(board: Board) -> str:
+    heads = ["Rank", "Submission", *(h for _, h, _ in COLUMNS), "Training collisions"]
+    th = "".join(f"<th{' class=name' if h == 'Submission' else ''}>{escape(h)}</th>" for h in heads)
+    rows = "\n".join(_row(i, e) for i, e in enumerate(board.entries, start=1))
+    return f'<table id="board" class="sortable"><thead><tr>{th}</tr></thead><tbody>\n{rows}\n</tbody></table>'
+
+
+def _breakdown(board: Board) -> str:
+    if not board.entries:
+        return ""
+    parts = []
+    for scenario in board.entries[0].results["scenarios"]:
+        rows = []
+        for e in board.entries:
+            s = e.results["scenarios"][scenario]
+            low, high = s["collision_ratio_ci95"]
+            rows.append(
+                "<tr>"
+                + _cell(escape(e.name), e.name, "name")
+                + _cell(
+                    f'{_fmt(s["collision_ratio"], "pct")} <span class="ci">[{_fmt(low, "pct")}, '
+                    f"{_fmt(high, 'pct')}]</span>",
+                    s["collision_ratio"],
+                )
+                + _cell(_fmt(s["completion_ratio"], "pct"), s["completion_ratio"])
+                + _cell(f"{s['mean_return']:.1f}", s["mean_return"])
+                + _cell(str(s["episodes"]) + (" (deterministic)" if s["deterministic"] else ""), s["episodes"])
+                + "</tr>"
+            )
+        parts.append(
+            f'<h3>{escape(scenario)}</h3><table class="sortable scenario"><thead><tr><th class=name>Submission</th>'
+            "<th>Collision ratio</th><th>Completion</th><th>Mean return</th><th>Distinct episodes</th></tr></thead>"
+            "<tbody>" + "".join(rows) + "</tbody></table>"
+        )
+    return "\n".join(parts)
+
+
+def _plot(board: Board, width: int = 560, height: int = 360) -> str:
+    """Inline SVG: x = mean return, y = collision ratio, one labelled point per submission."""
+    pad = 60
+    overall = [(e.name, e.results["overall"]) for e in board.entries]
+    points = [(name, o["mean_return"], o["collision_ratio"]) for name, o in overall]
+    if not points:
+        return ""
+    xs = [p[1] for p in points]
+    lo, hi = min(xs), max(xs)
+    lo, hi = (lo - 1, hi + 1) if hi - lo < 1e-9 else (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+
+    def sx(v):
+        return pad + (v - lo) / (hi - lo) * (width - 2 * pad)
+
+    def sy(v):
+        return height - pad - v * (height - 2 * pad)
+
+    out = [
+        f'<svg id="plot" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" role="img">',
+        f'<line x1="{pad}" y1="{height - pad}" x2="{width - pad}" y2="{height - pad}" stroke="#444"/>',
+        f'<line x1="{pad}" y1="{pad}" x2="{pad}" y2="{height - pad}" stroke="#444"/>',
+        f'<text x="{width / 2}" y="{height - 15}" text-anchor="middle">mean return</text>',
+        f'<text x="15" y="{height / 2}" transform="rotate(-90 15 {height / 2})" text-anchor="middle">'
+        "collision ratio</text>",
+    ]
+    for v in (0.0, 0.5, 1.0):
+        out.append(f'<text x="{pad - 8}" y="{sy(v) + 4:.1f}" text-anchor="end" font-size="11">{v:.1f}</text>')
+    for v in (lo, hi):
+        out.append(f'<text x="{sx(v):.1f}" y="{height - pad + 16}" text-anchor="middle" font-size="11">{v:.0f}</text>')
+    for name, x, y in points:
+        out.append(
+            f'<circle class="point" cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="5" fill="#1f77b4">'
+            f"<title>{escape(name)}</title></circle>"
+        )
+        out.append(f'<text x="{sx(x) + 7:.1f}" y="{sy(y) - 7:.1f}" font-size="12">{escape(name)}</text>')
+    out.append("</svg>")
+    return "\n".join(out)
+
+
+def page(board: Board) -> str:
+    skipped = "".join(f"<li>{escape(s)}</li>" for s in board.skipped)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>mixed-traffic leaderboard</title>
+<style>{STYLE}</style></head>
+<body>
+<h1>mixed-traffic leaderboard</h1>
+<p>Suite <b>{escape(board.suite)}</b>, deployment track. {escape(RANKING_RULE)}
+Click a column heading to sort by it. The protocol: <code>docs/benchmark.md</code>.</p>
+{_table(board)}
+<h2>Collision ratio against mean return</h2>
+{_plot(board)}
+<h2>Per scenario</h2>
+{_breakdown(board)}
+{f"<h2>Not on the board</h2><ul>{skipped}</ul>" if skipped else ""}
+<script>{SCRIPT}</script>
+</body></html>
+"""

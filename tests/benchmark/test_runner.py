@@ -1,0 +1,72 @@
+import json
+
+import pytest
+
+from mixed_traffic.benchmark import Limits, SubmissionError, evaluate, load_submission
+from mixed_traffic.benchmark.results import dumps
+from mixed_traffic.training import train_seed
+
+
+def run(submissions, name, suite, **kwargs):
+    kwargs.setdefault("scenarios", ["paper-two-lane"])
+    return evaluate(load_submission(submissions / name), suite, **kwargs)
+
+
+def test_results_are_byte_identical_for_any_number_of_workers(submissions, tiny_suite):
+    one, _ = run(submissions, "random", tiny_suite, workers=1, scenarios=["paper-two-lane", "paper-random"], episodes=7)
+    three, timing = run(
+        submissions, "random", tiny_suite, workers=3, scenarios=["paper-two-lane", "paper-random"], episodes=7
+    )
+    assert dumps(one) == dumps(three)
+    assert timing["workers"] == 3 and "wall_seconds" not in dumps(three)
+    scenario = one["scenarios"]["paper-random"]
+    assert scenario["seeds"] == tiny_suite.scenario("paper-random").seeds(7)
+    assert len(scenario["episode_records"]["outcome"]) == scenario["episodes"] == 7
+
+
+def test_a_fixed_scenario_and_a_deterministic_policy_count_one_distinct_episode(submissions, tiny_suite):
+    results, _ = run(submissions, "cruise", tiny_suite, scenarios=["paper-two-lane", "paper-random"], episodes=7)
+    fixed, random = results["scenarios"]["paper-two-lane"], results["scenarios"]["paper-random"]
+    assert (fixed["deterministic"], fixed["episodes"], fixed["seeds_played"]) == (True, 1, 3)
+    assert fixed["collision_ratio_ci95"] == [fixed["collision_ratio"]] * 2
+    assert (random["deterministic"], random["episodes"]) == (False, 7)
+    # a stochastic policy on the fixed scenario gives distinct episodes: all of them are scored
+    stochastic, _ = run(submissions, "random", tiny_suite, episodes=7)
+    assert stochastic["scenarios"]["paper-two-lane"]["episodes"] == 7
+
+
+def test_results_carry_what_the_leaderboard_needs(submissions, tiny_suite):
+    results, _ = run(submissions, "steady", tiny_suite, episodes=3)
+    json.loads(dumps(results))
+    for key in ("suite", "track", "package_version", "commit", "submission", "overall", "scenarios"):
+        assert key in results
+    assert not results["complete"] and results["narrowed"] == {"scenarios": ["paper-two-lane"], "episodes": 3}
+    overall = results["overall"]
+    assert overall["episodes"] == 1 and 0.0 <= overall["collision_ratio_ci95"][0] <= overall["collision_ratio"]
+    assert results["scenarios"]["paper-two-lane"]["episode_records"]["outcome"] == ["reached-end"]
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("raises", "RuntimeError: the policy broke"),
+        ("invalid", "InvalidAction: act\\(\\) returned 42"),
+        ("hangs", "stopped responding"),
+        ("crashes", "exited unexpectedly \\(exit code 3\\)"),
+        ("greedy", "MemoryError"),
+    ],
+)
+def test_a_misbehaving_submission_fails_cleanly(submissions, tiny_suite, name, message):
+    with pytest.raises(SubmissionError, match=f"submission {name} failed on paper-two-lane.*{message}") as caught:
+        run(submissions, name, tiny_suite, episodes=2, workers=2, limits=Limits(episode_seconds=3, memory_mb=2048))
+    assert "\n" not in str(caught.value)
+
+
+def test_the_training_track_trains_and_counts_collisions(submissions, tiny_suite):
+    results, _ = run(submissions, "cruise", tiny_suite, track="training", scenarios=None, episodes=2, workers=2)
+    training = results["training"]
+    assert (training["epochs"], training["seeds"]) == (2, [0, 1, 2])
+    assert all(len(s["outcome"]) == 2 for s in training["per_seed"].values())
+    scored = results["scenarios"]["paper-two-lane"]
+    assert scored["episodes"] == 6 and scored["seeds"] == [train_seed(s, e) for s in (0, 1, 2) for e in (0, 1)]
+    assert results["overall"]["collisions"] == sum(s["collisions"] for s in training["per_seed"].values())
