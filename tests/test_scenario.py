@@ -202,3 +202,15 @@ def test_every_builtin_scenario_loads_and_validates_in_under_50_ms():
         start = time.perf_counter()
         load_scenario(name)
         assert time.perf_counter() - start < 0.05, name
+
+
+def test_road_episode_and_reward_numbers_may_be_drawn_too(write_scenario):
+    text = V2.replace("length = 300.0", "length = { uniform = [250.0, 350.0] }")
+    text += "[episode]\ntime_limit = { choice = [20.0, 40.0] }\n[reward]\nw_s = { uniform = [1000.0, 3000.0] }\n"
+    s = load_scenario(write_scenario(text))
+    draws = [s.draw(np.random.default_rng(k)) for k in range(20)]
+    assert all(250.0 <= d.road.length <= 350.0 for d in draws)
+    assert {d.time_limit for d in draws} == {20.0, 40.0}
+    assert len({d.reward.w_s for d in draws}) == 20
+    with pytest.raises(ScenarioError, match=r"mvs\[0\].x: x = 270 is off the road \(0..250 m\)"):
+        load_scenario(write_scenario(text.replace("x = 40.0", "x = 270.0")))

@@ -34,18 +34,19 @@ def build(template: Template, rng: np.random.Generator | None = None) -> Scenari
         )
         for i, mv in enumerate(d["mvs"])
     )
-    reward = {k: v for k, v in r.items() if v is not None}
+    speed_limit = draw(road["speed_limit"], rng)
+    reward = {k: draw(v, rng) for k, v in r.items() if v is not None}
     reward.setdefault("v_target", 12.5 if target is None else target)
-    reward.setdefault("v_max", road["speed_limit"])
+    reward.setdefault("v_max", speed_limit)
     inflow = tuple(
         InflowSpec(
             lane=f["lane"],
-            rate=f["rate"],
+            rate=draw(f["rate"], rng),
             speed=f["speed"],
             best_speed=f["best_speed"],
             driver=f["driver"],
             x=f["x"],
-            min_gap=f["min_gap"],
+            min_gap=draw(f["min_gap"], rng),
             slots=f["slots"],
             name=f["name"] or f"in{i}",
         )
@@ -55,25 +56,25 @@ def build(template: Template, rng: np.random.Generator | None = None) -> Scenari
         name=d["name"],
         description=d["description"],
         road=Road(
-            road["length"],
+            draw(road["length"], rng),
             road["lanes"],
             road["lane_width"],
             road["shoulder"],
-            tuple(LaneEnd(e["lane"], e["x"]) for e in road["lane_ends"]),
+            tuple(LaneEnd(e["lane"], draw(e["x"], rng)) for e in road["lane_ends"]),
         ),
         ego=ego_spec,
         mvs=mvs,
         dt=episode["dt"],
         decision_steps=episode["decision_steps"],
-        time_limit=episode["time_limit"],
+        time_limit=draw(episode["time_limit"], rng),
         terminate_on=tuple(episode["terminate_on"]),
-        speed_limit=road["speed_limit"],
-        lateral_speed=d["actions"]["lateral_speed"],
-        acceleration=d["actions"]["acceleration"],
+        speed_limit=speed_limit,
+        lateral_speed=draw(d["actions"]["lateral_speed"], rng),
+        acceleration=draw(d["actions"]["acceleration"], rng),
         ego_sensing_range=d["sensing"]["ego_range"],
         mv_sensing_range=d["sensing"]["mv_range"],
         reward=RewardConfig(**reward),
-        safety=SafetyConfig(**d["safety"]),
+        safety=SafetyConfig(**{k: draw(v, rng) for k, v in d["safety"].items()}),
         vehicle=VehicleSpec(**d["vehicle"]),
         inflow=inflow,
         source=template.source,

@@ -103,7 +103,8 @@ def check_scenario(s: Scenario) -> list[Problem]:
 
 def check_common(n_lanes, length, lane_ends, vehicle_length, starts, inflow, names, speeds) -> list[Problem]:
     problems = lane_end_problems(n_lanes, length, lane_ends)
-    ends = dict(lane_ends)
+    length = span(length)[0]  # [m] every check holds for the shortest road and lanes a draw gives
+    ends = {lane: span(x)[0] for lane, x in lane_ends}
     lanes = f"lanes 0..{n_lanes - 1}, the road has {n_lanes}"
     entries = [Start(f"inflow {path}", path, lane, x) for path, lane, x in inflow]
     for s in starts + entries:
@@ -161,8 +162,8 @@ def lane_end_problems(n_lanes: int, length: float, lane_ends) -> list[Problem]:
         if lane in seen:
             problems.append(Problem(f"{path}.lane", f"lane {lane} already ends"))
         seen.add(lane)
-        if x > length:
-            problems.append(Problem(f"{path}.x", f"x = {x:g} is beyond the road's end ({length:g} m)"))
+        if span(x)[1] > span(length)[0]:
+            problems.append(Problem(f"{path}.x", f"x = {_range(x)} is beyond the road's end ({_range(length)} m)"))
     if outer and len(lane_ends) >= n_lanes:
         problems.append(Problem("road.lane_ends", "every lane ends; at least one must run to the road's end"))
     return problems

@@ -98,7 +98,7 @@ ROAD = Key(
     "table",
     "the road: straight, along +x, lanes numbered from the right (lane 0)",
     keys=(
-        Key("length", "number", "length; the ego's episode ends when it gets here", REQUIRED, "m", 0.0, True),
+        Key("length", "number", "length; the ego's episode ends here", REQUIRED, "m", 0.0, True, random=True),
         Key("lanes", "integer", "number of lanes", REQUIRED, minimum=1, maximum=MAX_LANES),
         positive("lane_width", "width of a lane", Road, unit="m"),
         non_negative("shoulder", "paved margin between the outer lanes and the edge walls", Road, unit="m"),
@@ -108,6 +108,7 @@ ROAD = Key(
             Scenario,
             unit="m/s",
             since=2,
+            random=True,
         ),
         Key(
             "lane_ends",
@@ -117,7 +118,7 @@ ROAD = Key(
             since=2,
             keys=(
                 Key("lane", "integer", "the lane that ends: 0 (rightmost) or the leftmost", REQUIRED, minimum=0),
-                Key("x", "number", "where the wall across the lane stands", REQUIRED, "m", 0.0, True),
+                Key("x", "number", "where the wall across the lane stands", REQUIRED, "m", 0.0, True, random=True),
             ),
         ),
     ),
@@ -130,7 +131,7 @@ EPISODE = Key(
     keys=(
         positive("dt", "physics step", Scenario, unit="s"),
         Key("decision_steps", "integer", "physics steps an action is held (decision period = dt x this)", 2, minimum=1),
-        positive("time_limit", "the episode is truncated after this", Scenario, unit="s"),
+        positive("time_limit", "the episode is truncated after this", Scenario, unit="s", random=True),
         Key(
             "terminate_on",
             "terminations",
@@ -198,12 +199,12 @@ INFLOW = Key(
     keys=(
         Key("name", "string", "agents of the stream are NAME_0, NAME_1, ...; default in0, in1, ...", None),
         Key("lane", "integer", "the lane vehicles enter", REQUIRED, minimum=0),
-        Key("rate", "number", "mean arrival rate", REQUIRED, "vehicles/hour", 0.0, True),
+        Key("rate", "number", "mean arrival rate", REQUIRED, "vehicles/hour", 0.0, True, random=True),
         Key("speed", "number", "entry speed, drawn per vehicle", REQUIRED, "m/s", 0.0, random=True),
         Key("best_speed", "number", "v_b, drawn per vehicle", REQUIRED, "m/s", 0.0, random=True),
         Key("driver", "driver", "drivers of the stream; default: the scenario's [driver]", None),
         non_negative("x", "where a vehicle's centre enters", InflowSpec, unit="m"),
-        non_negative("min_gap", "free road needed ahead of and behind the entry point", InflowSpec, unit="m"),
+        non_negative("min_gap", "free road needed ahead of and behind the entry", InflowSpec, unit="m", random=True),
         Key("slots", "integer", "at most this many vehicles enter (agents)", 10, minimum=1, maximum=MAX_SLOTS),
     ),
 )
@@ -213,8 +214,8 @@ ACTIONS = Key(
     "the size of the Discrete(9) actions",
     {},
     keys=(
-        positive("lateral_speed", "v_y of a lane-change action", Scenario, unit="m/s"),
-        positive("acceleration", "a_x of an accelerate or brake action", Scenario, unit="m/s^2"),
+        positive("lateral_speed", "v_y of a lane-change action", Scenario, unit="m/s", random=True),
+        positive("acceleration", "a_x of an accelerate or brake action", Scenario, unit="m/s^2", random=True),
     ),
 )
 SENSING = Key(
@@ -246,7 +247,7 @@ REWARD = Key(
     {},
     keys=tuple(
         dataclasses.replace(
-            non_negative(f.name, REWARD_DOCS[f.name][1], RewardConfig, unit=REWARD_DOCS[f.name][0]),
+            non_negative(f.name, REWARD_DOCS[f.name][1], RewardConfig, unit=REWARD_DOCS[f.name][0], random=True),
             default=None if f.name in ("v_target", "v_max") else f.default,
         )
         for f in dataclasses.fields(RewardConfig)
@@ -258,8 +259,8 @@ SAFETY = Key(
     "the safety supervisor's prediction",
     {},
     keys=(
-        positive("t_pred", "prediction horizon", SafetyConfig, unit="s"),
-        non_negative("d_s", "same-lane gap below which a projected state is unsafe", SafetyConfig, unit="m"),
+        positive("t_pred", "prediction horizon", SafetyConfig, unit="s", random=True),
+        non_negative("d_s", "same-lane gap below which a projection is unsafe", SafetyConfig, unit="m", random=True),
     ),
 )
 VEHICLE_DOCS = {
