@@ -75,3 +75,53 @@ def test_the_json_schema_is_json_with_distributions_for_random_numbers(kind):
     assert {"$ref": "#/$defs/uniform"} in ego[key]["anyOf"]
     assert ego[key]["anyOf"][0]["type"] == kind
     assert schema["properties"]["road"]["additionalProperties"] is False
+
+
+def conforms(value, schema, root) -> bool:
+    """A small JSON Schema check: the keywords json_schema() uses."""
+    if "$ref" in schema:
+        return conforms(value, root["$defs"][schema["$ref"].split("/")[-1]], root)
+    if "anyOf" in schema:
+        return any(conforms(value, option, root) for option in schema["anyOf"])
+    if "enum" in schema:
+        return value in schema["enum"]
+    kind = schema.get("type")
+    types = {"object": dict, "array": list, "string": str, "boolean": bool, "number": (int, float), "integer": int}
+    if kind and (not isinstance(value, types[kind]) or (kind in ("number", "integer") and isinstance(value, bool))):
+        return False
+    if "minimum" in schema and value < schema["minimum"]:
+        return False
+    if "exclusiveMinimum" in schema and value <= schema["exclusiveMinimum"]:
+        return False
+    if kind == "array":
+        if not schema.get("minItems", 0) <= len(value) <= schema.get("maxItems", len(value)):
+            return False
+        return all(conforms(v, schema.get("items", {}), root) for v in value)
+    if kind == "object":
+        properties = schema.get("properties", {})
+        extra = schema.get("additionalProperties", True)
+        if any(key not in value for key in schema.get("required", [])):
+            return False
+        for key, v in value.items():
+            if key in properties:
+                if not conforms(v, properties[key], root):
+                    return False
+            elif extra is False or (isinstance(extra, dict) and not conforms(v, extra, root)):
+                return False
+    return True
+
+
+def test_the_library_conforms_to_the_json_schema_and_a_typo_does_not():
+    import tomllib
+
+    from mixed_traffic.scenarios import builtin_folder, builtin_names
+
+    schema = json_schema()
+    for name in builtin_names():
+        data = tomllib.loads((builtin_folder() / f"{name}.toml").read_text())
+        assert conforms(data, schema, schema), name
+    data["road"]["lanse"] = 2
+    assert not conforms(data, schema, schema)
+    data["road"].pop("lanse")
+    data["ego"]["x"] = {"uniform": [1.0]}
+    assert not conforms(data, schema, schema)
