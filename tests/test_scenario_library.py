@@ -151,3 +151,10 @@ def test_overrides_apply_to_every_draw_of_a_family():
         assert env.scenario.time_limit == 3.0 and env.scenario.terminate_on == ["collision"]
     with pytest.raises(mixed_traffic.ScenarioError, match="terminate_on"):
         mixed_traffic.parallel_env("paper-random", terminate_on=["boredom"])
+
+
+@pytest.mark.parametrize("name", ["paper-random", "dense-highway", "lane-drop"])
+def test_the_ego_env_of_a_family_passes_gymnasiums_checker(name):
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(mixed_traffic.ego_env(name), skip_render_check=True)
