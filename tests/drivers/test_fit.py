@@ -93,6 +93,14 @@ def test_fit_reports_identification_for_every_parameter(recovered):
     assert set(summary["params"]) == set(PARAM_NAMES) and summary["n"] == 2000
 
 
+def test_log_likelihood_is_that_of_the_reported_probabilities():
+    data = sample_decisions(TRUE, n=300, noise=NOISE, seed=7)
+    result = fit(data, starts=1, folds=0)
+    p = result.probability(data)
+    assert result.log_likelihood == pytest.approx(np.sum(np.log(np.where(data.changed, p, 1 - p))), rel=1e-6)
+    assert result.accuracy == np.mean((p > 0.5) == data.changed)
+
+
 def test_scaling_sigma1_sigma3_gives_the_same_fit():
     # (k, sigma1, sigma3) -> (k / c, c sigma1, c sigma3) is the same model: the fit must not care.
     data = sample_decisions(TRUE, n=600, noise=NOISE, seed=3)
