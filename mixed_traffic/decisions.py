@@ -43,9 +43,10 @@ from mixed_traffic.drivers.data import DecisionData
 from mixed_traffic.drivers.observation import SIDES, MVObs
 from mixed_traffic.drivers.regret import RegretParams, net_advantage
 from mixed_traffic.drivers.regret_driver import RegretDriver, is_blocked
-from mixed_traffic.scenario import Scenario, load_scenario
+from mixed_traffic.scenario import Scenario, ScenarioError, load_scenario
 
 EGO_HOLD = 4  # keep the lane at constant speed
+START_TRIES = 20  # draws of a varied start before falling back to the scenario's own
 
 
 @dataclass(frozen=True)
@@ -147,17 +148,26 @@ def first_blocked_mv(scenario: Scenario) -> str | None:
 
 
 def varied_start(scenario: Scenario, blocked: str | None, rng: np.random.Generator) -> Scenario:
-    """The scenario with the ego's speed and gap behind ``blocked`` drawn (see the module doc)."""
+    """The scenario with the ego's speed and gap behind ``blocked`` drawn (see the module doc).
+
+    A draw that puts the ego on top of another vehicle is drawn again; after
+    ``START_TRIES`` such draws the scenario's own start is used.
+    """
     if blocked is None:
         return scenario
     mv = next(m for m in scenario.mvs if m.name == blocked)
-    speed = float(rng.uniform(mv.speed, max(scenario.reward.v_max, mv.speed)))
-    gap = float(rng.uniform(0.0, scenario.mv_sensing_range))  # [m] bumper to bumper
-    ego_x = mv.x - scenario.vehicle.length - gap
-    shift = max(scenario.ego.x - ego_x, 0.0)  # keep the ego on the road's start
-    mvs = tuple(dataclasses.replace(m, x=m.x + shift) for m in scenario.mvs)
-    ego = dataclasses.replace(scenario.ego, x=ego_x + shift, speed=speed)
-    return scenario.with_overrides(ego=ego, mvs=mvs)
+    for _ in range(START_TRIES):
+        speed = float(rng.uniform(mv.speed, max(scenario.reward.v_max, mv.speed)))
+        gap = float(rng.uniform(0.0, scenario.mv_sensing_range))  # [m] bumper to bumper
+        ego_x = mv.x - scenario.vehicle.length - gap
+        shift = max(scenario.ego.x - ego_x, 0.0)  # keep the ego on the road's start
+        mvs = tuple(dataclasses.replace(m, x=m.x + shift) for m in scenario.mvs)
+        ego = dataclasses.replace(scenario.ego, x=ego_x + shift, speed=speed)
+        try:
+            return scenario.with_overrides(ego=ego, mvs=mvs)
+        except ScenarioError:  # overlapping vehicles, or a start beyond the road
+            continue
+    return scenario
 
 
 NOBODY_SHARE = 0.1  # of sampled situations with nobody approaching

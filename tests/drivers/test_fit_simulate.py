@@ -86,3 +86,18 @@ def test_a_scenario_without_a_blocked_mv_cannot_be_sampled(write_scenario):
     )
     with pytest.raises(ValueError, match="no MV is blocked"):
         sample_decisions(RegretParams(), path, n=10)
+
+
+def test_a_varied_start_never_puts_the_ego_on_another_vehicle(write_scenario):
+    # A third MV in the ego's lane, 30 m behind green: some drawn gaps would land the ego on it.
+    path = write_scenario(
+        'schema = 1\nname = "crowded"\n[road]\nlength = 400.0\nlanes = 2\n[ego]\nlane = 1\nx = 20.0\nspeed = 5.56\n'
+        '[[mvs]]\nname = "green"\nlane = 0\nx = 80.0\nspeed = 5.56\nbest_speed = 12.5\n'
+        '[[mvs]]\nname = "red"\nlane = 0\nx = 100.0\nspeed = 5.56\nbest_speed = 5.56\n'
+        '[[mvs]]\nname = "blue"\nlane = 1\nx = 50.0\nspeed = 5.56\nbest_speed = 5.56\n'
+    )
+    base = mixed_traffic.load_scenario(path)
+    for seed in range(30):
+        scenario = varied_start(base, "green", np.random.default_rng(seed))
+        blue = next(mv for mv in scenario.mvs if mv.name == "blue")
+        assert abs(scenario.ego.x - blue.x) >= scenario.vehicle.length
