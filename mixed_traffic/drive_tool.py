@@ -1,7 +1,7 @@
 """The drive tool: a person drives one MV in a pygame window, and their decisions are logged.
 
 The person drives the MV stuck behind a slower vehicle (by default the first MV blocked
-at the start) while the ego, holding its lane and speed, and the other MVs, on their
+at the start; framed in yellow) while the ego, holding its lane and speed, and the other MVs, on their
 RegretDriver, approach. The road runs left to right, the driver's left lane above:
 
 | key | does                                                                      |
@@ -34,6 +34,7 @@ from mixed_traffic.decisions import EGO_HOLD, DecisionLog, first_blocked_mv, sit
 from mixed_traffic.drivers.following import IDMParams, idm_acceleration
 from mixed_traffic.drivers.observation import SIDES, MVObs
 from mixed_traffic.drivers.regret_driver import LANE_CHANGE_DONE_OFFSET
+from mixed_traffic.env import render
 from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv
 from mixed_traffic.scenario import load_scenario
 
@@ -195,6 +196,7 @@ class DriveSession:
             self.font = pg.font.Font(None, 18)
         self.screen.fill((20, 20, 20))
         self.screen.blit(pg.surfarray.make_surface(np.transpose(frame, (1, 0, 2))), (0, 0))
+        self._mark_driven()
         obs = self.observations[self.mv]
         blocked = bool(situations_of(obs, self.env.scenario.mv_sensing_range)) and self.target_lane is None
         status = "BLOCKED: change lanes?" if blocked else "changing lanes" if self.target_lane is not None else ""
@@ -208,6 +210,17 @@ class DriveSession:
         pg.display.flip()
         if self.clock is not None:
             self.clock.tick(self.fps)
+
+    def _mark_driven(self) -> None:
+        """A yellow frame around the person's MV, placed as the renderer places vehicles."""
+        snap = self.env.snapshot()
+        i = snap.names.index(self.mv)
+        x0 = snap.x[0] - render.BEHIND  # the camera follows the ego
+        ppm = render.PIXELS_PER_METRE
+        left = (snap.x[i] - snap.length[i] / 2 - x0) * ppm
+        top = (snap.road.width + render.MARGIN - snap.y[i] - snap.width[i] / 2) * ppm
+        box = (int(left) - 3, int(top) - 3, int(snap.length[i] * ppm) + 6, int(snap.width[i] * ppm) + 6)
+        self.pygame.draw.rect(self.screen, (255, 220, 0), box, 2)
 
     def close(self) -> None:
         if self.env is not None:
