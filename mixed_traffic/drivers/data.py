@@ -86,7 +86,7 @@ def read_decisions(path: str | os.PathLike) -> DecisionData:
     """Read a decision CSV; raises :class:`DecisionDataError` naming the first bad line."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a spreadsheet may start the file with a BOM
     except OSError as error:
         raise DecisionDataError(f"{path}: cannot read: {error.strerror or error}") from None
     return parse_decisions(text, str(path))

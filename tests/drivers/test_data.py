@@ -58,3 +58,10 @@ def test_decision_with_spaces_is_accepted():
 def test_missing_file_is_a_data_error(tmp_path):
     with pytest.raises(DecisionDataError, match="cannot read"):
         read_decisions(tmp_path / "none.csv")
+
+
+def test_a_spreadsheet_export_with_bom_and_crlf_reads(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbfv_s,v_c,v_f,v_b,d,decision\r\n5,5,6,12,10,C\r\n5,5,6,12,inf,K\r\n")
+    data = read_decisions(path)
+    assert data.changed.tolist() == [True, False] and data.d[0] == 10.0 and math.isinf(data.d[1])
