@@ -16,7 +16,7 @@ from pathlib import Path
 
 from mixed_traffic.benchmark.results import dumps, read_results
 from mixed_traffic.benchmark.scoring import RANKING_RULE, rank_key
-from mixed_traffic.learner import atomic_write
+from mixed_traffic.fileio import atomic_write
 
 PROVENANCE_KEYS = ("commit", "package_version")  # differ between checkouts, not between evaluations
 COLUMNS = (  # (key in overall, heading, format)

@@ -6,7 +6,7 @@ import json
 import os
 from pathlib import Path
 
-from mixed_traffic.learner import atomic_write
+from mixed_traffic.fileio import atomic_write
 
 
 def dumps(value, indent: int = 0) -> str:

@@ -70,3 +70,14 @@ def test_the_training_track_trains_and_counts_collisions(submissions, tiny_suite
     scored = results["scenarios"]["paper-two-lane"]
     assert scored["episodes"] == 6 and scored["seeds"] == [train_seed(s, e) for s in (0, 1, 2) for e in (0, 1)]
     assert results["overall"]["collisions"] == sum(s["collisions"] for s in training["per_seed"].values())
+
+
+@pytest.mark.skipif(
+    __import__("os").environ.get("MIXED_TRAFFIC_TEST_RAY") != "1",
+    reason="starting Ray takes a minute: set MIXED_TRAFFIC_TEST_RAY=1 (and pip install 'mixed-traffic[ray]')",
+)
+def test_ray_gives_the_same_bytes_as_the_local_pool(submissions, tiny_suite):
+    pytest.importorskip("ray")
+    local, _ = run(submissions, "random", tiny_suite, scenarios=["paper-random"], episodes=7)
+    on_ray, timing = run(submissions, "random", tiny_suite, scenarios=["paper-random"], episodes=7, ray_address=True)
+    assert dumps(local) == dumps(on_ray) and timing["ray"]

@@ -1,0 +1,49 @@
+import json
+
+from leaderboard_fixtures import write_board
+
+from mixed_traffic.benchmark import RANKING_RULE, evaluate, get_suite, load_submission, write_results
+from mixed_traffic.cli import main
+from mixed_traffic.leaderboard import build, load_board, verify_one
+
+ENTRIES = [("careful", 0, 100.0), ("fast", 3, 900.0), ("also-careful", 0, 300.0), ("quick-look", 0, 5000.0, False)]
+
+
+def test_the_board_ranks_by_collision_ratio_then_return_and_leaves_narrowed_runs_off(tmp_path):
+    write_board(tmp_path, ENTRIES)
+    board = load_board(tmp_path)
+    assert [e.name for e in board.entries] == ["also-careful", "careful", "fast"]
+    assert any(s.startswith("quick-look.json: narrowed") for s in board.skipped)
+
+
+def test_build_writes_the_table_and_the_ranking_rule(tmp_path):
+    write_board(tmp_path, ENTRIES)
+    assert main(["leaderboard", "build", "--root", str(tmp_path)]) == 0
+    readme = (tmp_path / "README.md").read_text()
+    assert RANKING_RULE in readme
+    rows = [line for line in readme.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [row.split(" | ")[1] for row in rows] == ["also-careful", "careful", "fast"]
+    page = (tmp_path / "index.html").read_text()
+    assert "<svg" in page and "http" not in page.replace('xmlns="http://www.w3.org/2000/svg"', "")
+
+
+def test_verify_reproduces_stored_results_and_catches_a_changed_one(tmp_path):
+    folder = tmp_path / "submissions" / "cruise"
+    folder.mkdir(parents=True)
+    (folder / "submission.toml").write_text('name = "cruise"\n[agent]\nlearner = "cruise"\n')
+    results, _ = evaluate(load_submission(folder), get_suite("v1"), scenarios=["paper-random"], episodes=3)
+    path = tmp_path / "results" / "cruise.json"
+    write_results(path, results)
+    assert verify_one(path, tmp_path) is None
+    results["scenarios"]["paper-random"]["episode_records"]["return"][1] += 1.0
+    write_results(path, results)
+    assert "episode_records.return[1]" in verify_one(path, tmp_path)
+    assert main(["leaderboard", "verify", "cruise", "--root", str(tmp_path), "--workers", "1", "--no-progress"]) == 2
+
+
+def test_build_survives_an_unreadable_results_file(tmp_path):
+    write_board(tmp_path, ENTRIES[:1])
+    (tmp_path / "results" / "broken.json").write_text("{")
+    board = build(tmp_path)
+    assert [e.name for e in board.entries] == ["careful"] and "broken.json" in board.skipped[0]
+    json.loads(json.dumps(board.skipped))
