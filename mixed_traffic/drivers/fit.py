@@ -181,21 +181,24 @@ def _fit(data: DecisionData, starts: int, folds: int, seed: int, max_iter: int, 
         raise ValueError(f"starts must be >= 1, got {starts}")
     rng = np.random.default_rng(seed)
     start_points = _start_points(starts, rng)
-    best, start_nll = _best_of(_Problem(data), start_points, max_iter, progress)
+    problem = _Problem(data)
+    best, start_nll = _best_of(problem, start_points, max_iter, progress)
     theta = _to_theta(best)
     params, k = _report_scale(theta)
     labels = data.changed
     e = np.asarray(net_advantage(*data.situations, params), dtype=float)
     heldout, used_folds = _cross_validate(data, start_points, folds, rng, max_iter, progress)
+    with torch.no_grad():
+        log_likelihood = -float(problem.nll_theta(theta))
     return FitResult(
         params=params,
         k=k,
         n=len(data),
-        log_likelihood=-float(_Problem(data).nll_theta(theta)),
+        log_likelihood=log_likelihood,
         accuracy=float(np.mean((e > 0.0) == labels)),
         heldout_accuracy=heldout,
         folds=used_folds,
-        identification=_identify(_Problem(data), best),
+        identification=_identify(problem, best),
         start_log_likelihoods=tuple(-float(v) for v in start_nll),
         change_share=float(np.mean(labels)),
     )
