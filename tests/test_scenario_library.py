@@ -6,6 +6,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import mixed_traffic
 from mixed_traffic.actions import KEEP_LANE, action_index
+from mixed_traffic.drivers.profile import load_profile
 from mixed_traffic.scenarios import builtin_descriptions, builtin_names, load_scenario
 
 BRAKE_IN_LANE = action_index(1, 0)
@@ -158,3 +159,18 @@ def test_the_ego_env_of_a_family_passes_gymnasiums_checker(name):
     from gymnasium.utils.env_checker import check_env
 
     check_env(mixed_traffic.ego_env(name), skip_render_check=True)
+
+
+def test_each_episode_gives_the_mvs_drivers_their_drawn_profile_unless_replaced():
+    env = mixed_traffic.parallel_env("dense-highway", terminate_on=[])
+    mine = mixed_traffic.RegretDriver(mixed_traffic.RegretParams(tau_s=0.5))
+    env.mv_policies["mv_0"] = mine
+    observations, _ = env.reset(seed=3)
+    for _ in range(60):
+        observations, *_ = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
+    entered = [name for name in env.agents if name.startswith("in")]
+    assert entered
+    profiles = {load_profile(name).params for name in ("cautious", "average", "aggressive")}
+    drawn = {env.mv_policies[name].params for name in entered}
+    assert drawn <= profiles and drawn != {mixed_traffic.RegretParams()}  # the stream's choice, not the default
+    assert mine.params.tau_s == 0.5

@@ -75,6 +75,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
             name: RegretDriver(acceleration=s.acceleration, sensing_range=s.mv_sensing_range)
             for name in self.possible_agents[1:]
         }
+        self._own_policies = dict(self.mv_policies)  # a policy put in their place keeps its own parameters
         for mv in s.mvs:
             self.mv_policies[mv.name].params = mv.driver
         self._mv_bounds = observe.mv_observation_bounds(s.road, s.mv_sensing_range)
@@ -126,9 +127,9 @@ class MixedTrafficParallelEnv(ParallelEnv):
         return observations, infos
 
     def _set_driver(self, name: str, driver) -> None:
-        """Give a RegretDriver policy this episode's parameters (other policies are left alone)."""
+        """Give the env's own RegretDriver this episode's parameters (a policy put in its place is left alone)."""
         policy = self.mv_policies[name]
-        if isinstance(policy, RegretDriver):
+        if policy is self._own_policies[name]:
             policy.params = driver
 
     def _admit_inflow(self) -> int:
