@@ -2,7 +2,8 @@
 
 * **Reader**: ``read_decisions`` on a CSV of 1e6 rows (bar: under 5 s).
 * **Fit time**: ``mixed_traffic.regret.fit`` on 2,000 decisions with its defaults
-  (6 starts, 5-fold cross-validation, so 36 optimiser runs), on one core (bar: under 30 s).
+  (6 starts, then 5-fold cross-validation from 3 of them: 21 optimiser runs), on one core
+  (bar: under 30 s).
 * **Recovery**: 2,000 decisions of the Table I driver with logistic noise
   (``P(C) = sigmoid(k e_ck)``, ``k = 2`` by default), fitted; on a fresh held-out set of
   decisions from the same source, the fitted parameters' accuracy next to the true

@@ -24,7 +24,7 @@ from mixed_traffic.scenario import ScenarioError
 def cmd_fit(args) -> int:
     from tqdm import tqdm
 
-    from mixed_traffic.drivers.fit import fit
+    from mixed_traffic.drivers.fit import CV_STARTS, fit
 
     try:
         data = read_decisions(args.data)
@@ -32,7 +32,8 @@ def cmd_fit(args) -> int:
         raise CommandError(str(error)) from None
     if len(data) == 0:
         raise CommandError(f"{args.data}: no decisions to fit")
-    runs = args.starts * (args.folds + 1 if args.folds >= 2 else 1)
+    cross_validated = args.folds >= 2 and len(data) >= 2 * args.folds
+    runs = args.starts + (args.folds * min(CV_STARTS, args.starts) if cross_validated else 0)
     with tqdm(total=runs, desc="fitting", unit="run", disable=args.quiet) as bar:
         result = fit(data, starts=args.starts, folds=args.folds, seed=args.seed, progress=bar.update)
     print(fit_summary(result))

@@ -25,7 +25,8 @@ held-out accuracy and its decision boundary (:mod:`mixed_traffic.drivers.boundar
 bounds standing in for 0); L-BFGS with a strong-Wolfe line search (torch, float64,
 autograd through :func:`net_advantage_torch`) runs from the Table I values and from
 random starts in :data:`START_RANGES`; the best optimum wins. The held-out accuracy is
-a ``folds``-fold cross-validation that refits from the same starts on each training part.
+a ``folds``-fold cross-validation that refits on each training part from the first
+``cv_starts`` of the same starts (chosen before seeing the data, so nothing leaks).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ START_RANGES = {  # name -> (low, high): random starts are log-uniform in these
     "beta2": (0.3, 5.0),
     "tau_s": (0.5, 10.0),
 }
+CV_STARTS = 3  # optimiser starts of each cross-validation fold
 AT_BOUND = 0.01  # a parameter within this fraction of its log-box of a bound is "at the bound"
 FLAT = 1e-9  # Hessian eigenvalues below this fraction of the largest (or negative) count as flat
 FLAT_LOADING = 0.05  # a reported value that moves this much (relatively) along a flat direction: se = inf
@@ -152,6 +154,7 @@ def fit(
     *,
     starts: int = 6,
     folds: int = 5,
+    cv_starts: int = CV_STARTS,
     seed: int = 0,
     max_iter: int = 300,
     progress: Callable[[], None] | None = None,
@@ -160,8 +163,9 @@ def fit(
 
     ``data`` is a :class:`DecisionData` or a path to a decision CSV. ``starts`` optimiser
     runs (the Table I values, then random ones drawn with ``seed``); ``folds``-fold
-    cross-validation for the held-out accuracy (0 to skip). ``progress`` is called once
-    per optimiser run (``starts * (folds + 1)`` in all).
+    cross-validation for the held-out accuracy (0 to skip), each fold refitted from the
+    first ``cv_starts`` of the same starts. ``progress`` is called once per optimiser run
+    (``starts + folds * min(cv_starts, starts)`` in all).
     """
     if not isinstance(data, DecisionData):
         data = read_decisions(data)
@@ -169,12 +173,12 @@ def fit(
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _fit(data, starts, folds, seed, max_iter, progress)
+        return _fit(data, starts, folds, cv_starts, seed, max_iter, progress)
     finally:
         torch.set_num_threads(threads)
 
 
-def _fit(data: DecisionData, starts: int, folds: int, seed: int, max_iter: int, progress) -> FitResult:
+def _fit(data: DecisionData, starts, folds, cv_starts, seed, max_iter, progress) -> FitResult:
     if len(data) == 0:
         raise ValueError("no decisions to fit")
     if starts < 1:
@@ -187,7 +191,7 @@ def _fit(data: DecisionData, starts: int, folds: int, seed: int, max_iter: int, 
     params, k = _report_scale(theta)
     labels = data.changed
     e = np.asarray(net_advantage(*data.situations, params), dtype=float)
-    heldout, used_folds = _cross_validate(data, start_points, folds, rng, max_iter, progress)
+    heldout, used_folds = _cross_validate(data, start_points[: max(cv_starts, 1)], folds, rng, max_iter, progress)
     with torch.no_grad():
         log_likelihood = -float(problem.nll_theta(theta))
     return FitResult(
