@@ -158,15 +158,14 @@ class Run:
         with open(path, "a", encoding="utf-8") as handle:
             for record in records:
                 handle.write(json.dumps(record) + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
+            handle.flush()  # against a killed process; no fsync: a flush to disk every epoch costs more than it buys
         self.loop["offsets"][name] = path.stat().st_size
 
     def _save_checkpoint(self) -> None:
         import torch
 
         state = {"learner": self.learner.state_dict(full=True), "loop": self.loop}
-        atomic_write(self.checkpoint, lambda handle: torch.save(state, handle))
+        atomic_write(self.checkpoint, lambda handle: torch.save(state, handle), sync=False)
 
     def evaluate(self, epoch: int) -> list[dict]:
         records = []
