@@ -4,7 +4,8 @@
 
 For each worker count it evaluates every submission in turn (the CLI's path: sandboxed
 worker processes), writes the results to ``OUT/workers-W/NAME.json`` and prints the wall
-time per submission and in all, the episodes played, and the speed-up over the first
+time per submission and in all, the workers' CPU time (what the wall time would be on
+idle cores, times the workers), the episodes played, and the speed-up over the first
 worker count. It also checks that every worker count gave byte-identical results.
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -37,21 +39,25 @@ def main() -> None:
         for name in args.submissions:
             started = time.perf_counter()
             submission = load_submission(Path(args.root) / name)
-            results, _ = evaluate(submission, suite, workers=workers, episodes=args.episodes)
+            results, timing = evaluate(submission, suite, workers=workers, episodes=args.episodes)
             seconds = time.perf_counter() - started
             total += seconds
             played = sum(s["seeds_played"] for s in results["scenarios"].values())
-            row[name] = {"seconds": round(seconds, 1), "seeds_played": played}
+            cpu = timing["worker_cpu_seconds"]
+            row[name] = {"seconds": round(seconds, 1), "worker_cpu_seconds": cpu, "seeds_played": played}
             write_results(Path(args.out) / f"workers-{workers}" / f"{name}.json", results)
             texts.setdefault(name, set()).add(dumps(results))
-            print(f"workers {workers}  {name:12s} {seconds:7.1f} s  {played:5d} episodes", flush=True)
-        report[workers] = {"total_seconds": round(total, 1), "submissions": row}
+            print(f"workers {workers}  {name:12s} {seconds:7.1f} s  {cpu:7.1f} CPU s  {played:5d} episodes", flush=True)
+        cpu_total = round(sum(r["worker_cpu_seconds"] for r in row.values()), 1)
+        report[workers] = {"total_seconds": round(total, 1), "worker_cpu_seconds": cpu_total, "submissions": row}
         print(f"workers {workers}  all          {total:7.1f} s", flush=True)
     first = args.workers[0]
     for entry in report.values():
         entry["speedup"] = round(report[first]["total_seconds"] / entry["total_seconds"], 2)
     identical = all(len(t) == 1 for t in texts.values())
-    summary = {"suite": args.suite, "episodes": args.episodes, "identical_results": identical, "runs": report}
+    load = [round(x, 2) for x in os.getloadavg()]
+    summary = {"suite": args.suite, "episodes": args.episodes, "identical_results": identical, "load_average": load}
+    summary["runs"] = report
     Path(args.out).mkdir(parents=True, exist_ok=True)
     (Path(args.out) / "benchmark.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))

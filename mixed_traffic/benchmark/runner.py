@@ -37,6 +37,7 @@ class Executor:
     def __init__(self, submission: Submission, workers: int, limits: Limits, ray_address: str | bool | None):
         self.submission, self.workers, self.limits, self.ray_address = submission, workers, limits, ray_address
         self.pool = None
+        self.cpu_seconds = 0.0  # [s] the local workers' CPU time on tasks
 
     def __enter__(self) -> Executor:
         if self.ray_address is None:
@@ -45,6 +46,7 @@ class Executor:
 
     def __exit__(self, *exc) -> None:
         if self.pool is not None:
+            self.cpu_seconds = self.pool.cpu_seconds
             self.pool.close()
 
     def run(self, tasks: list[Task], on_record) -> list[list[dict]]:
@@ -110,6 +112,7 @@ def evaluate(
         "submission": submission.name,
         "wall_seconds": round(time.perf_counter() - started, 3),
         "workers": workers,
+        "worker_cpu_seconds": round(executor.cpu_seconds, 3),
         "ray": ray_address is not None,
     }
     return results, timing

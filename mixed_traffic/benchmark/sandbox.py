@@ -14,6 +14,7 @@ deliberately hostile code (no filesystem or network isolation).
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import resource
 import sys
@@ -97,6 +98,11 @@ def run_task(submission: Submission, task: Task, limit_cpu: Callable[[], None] =
         yield {"epoch": epoch, **evaluate_episode(env, learner, seed, explore=True)}
 
 
+def _cpu_seconds() -> float:
+    used = resource.getrusage(resource.RUSAGE_SELF)
+    return used.ru_utime + used.ru_stime
+
+
 def _worker_main(conn, submission: Submission, limits: Limits) -> None:
     import torch
 
@@ -121,10 +127,11 @@ def _worker_main(conn, submission: Submission, limits: Limits) -> None:
         if message is None:
             return
         task_id, task = message
+        started = _cpu_seconds()
         try:
             for record in run_task(submission, task, limit_cpu):
                 conn.send(("record", task_id, record))
-            conn.send(("done", task_id, None))
+            conn.send(("done", task_id, _cpu_seconds() - started))
         except BaseException as error:  # noqa: BLE001  (submitted code may raise anything)
             conn.send(("error", task_id, _one_line(error)))
 
@@ -169,6 +176,7 @@ class SandboxPool:
         self.submission, self.limits = submission, limits
         self.context = _context()
         self.workers = [_Worker(self.context, submission, limits) for _ in range(max(1, workers))]
+        self.cpu_seconds = 0.0  # [s] CPU time the workers spent on tasks
 
     def __enter__(self) -> SandboxPool:
         return self
@@ -210,7 +218,7 @@ class SandboxPool:
         """Handle what the workers sent; return how many tasks finished."""
         finished = 0
         timeout = max(0.0, min(w.deadline for w in self.workers) - time.monotonic())
-        ready = wait([w.conn for w in self.workers], timeout=timeout)
+        ready = wait([w.conn for w in self.workers], timeout=min(timeout, 60.0))
         for worker in self.workers:
             if worker.conn not in ready:
                 if time.monotonic() > worker.deadline:
@@ -221,13 +229,14 @@ class SandboxPool:
             except (EOFError, OSError):
                 self._fail(worker, tasks, worker.death())
             if kind == "ready":
-                worker.ready = True
+                worker.ready, worker.deadline = True, math.inf  # idle: no deadline until it has a task
             elif kind == "record":
                 results[task_id].append(payload)
                 worker.deadline = time.monotonic() + self.limits.episode_seconds
                 on_record(payload)
             elif kind == "done":
-                worker.task_id = None
+                worker.task_id, worker.deadline = None, math.inf
+                self.cpu_seconds += payload
                 finished += 1
             else:
                 self._fail(worker, tasks, payload)
