@@ -81,3 +81,17 @@ def test_ray_gives_the_same_bytes_as_the_local_pool(submissions, tiny_suite):
     local, _ = run(submissions, "random", tiny_suite, scenarios=["paper-random"], episodes=7)
     on_ray, timing = run(submissions, "random", tiny_suite, scenarios=["paper-random"], episodes=7, ray_address=True)
     assert dumps(local) == dumps(on_ray) and timing["ray"]
+
+
+def test_the_training_track_counts_what_the_training_loop_records(submissions, tiny_suite, tmp_path):
+    from mixed_traffic.training import read_jsonl, train
+
+    folder = submissions / "ddqn"
+    folder.mkdir()
+    (folder / "submission.toml").write_text('name = "ddqn"\n[agent]\nlearner = "ddqn"\n')
+    results, _ = run(submissions, "ddqn", tiny_suite, track="training", scenarios=None, episodes=2, workers=3)
+    train(tmp_path / "run", "ddqn", epochs=2, seed=1, eval_every=1000)
+    epochs = read_jsonl(tmp_path / "run" / "epochs.jsonl")
+    seed_1 = results["training"]["per_seed"]["1"]
+    assert seed_1["outcome"] == [e["outcome"] for e in epochs]
+    assert seed_1["return"] == [e["return"] for e in epochs]
