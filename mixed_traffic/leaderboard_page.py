@@ -83,6 +83,7 @@ def _breakdown(board: Board) -> str:
                     f"{_fmt(high, 'pct')}]</span>",
                     s["collision_ratio"],
                 )
+                + _cell(_fmt(s["off_road_ratio"], "pct"), s["off_road_ratio"])
                 + _cell(_fmt(s["completion_ratio"], "pct"), s["completion_ratio"])
                 + _cell(f"{s['mean_return']:.1f}", s["mean_return"])
                 + _cell(str(s["episodes"]) + (" (deterministic)" if s["deterministic"] else ""), s["episodes"])
@@ -90,7 +91,8 @@ def _breakdown(board: Board) -> str:
             )
         parts.append(
             f'<h3>{escape(scenario)}</h3><table class="sortable scenario"><thead><tr><th class=name>Submission</th>'
-            "<th>Collision ratio</th><th>Completion</th><th>Mean return</th><th>Distinct episodes</th></tr></thead>"
+            "<th>Collision ratio</th><th>Off-road</th><th>Completion</th><th>Mean return</th>"
+            "<th>Distinct episodes</th></tr></thead>"
             "<tbody>" + "".join(rows) + "</tbody></table>"
         )
     return "\n".join(parts)
