@@ -225,7 +225,11 @@ class SafeDDQN(DDQN):
         self.last_verdict = verdict
         if verdict.unsafe:
             self.interventions += 1
-            if explore:  # the unsafe experience, as if it had ended in a collision
+            # The unsafe experience, as if it had ended in a collision; but only where the
+            # supervisor had a safe alternative: where every action is judged unsafe (an MV
+            # cutting in close ahead) the state is to blame, not the action, and labelling
+            # whatever was proposed would teach the learner that every action there collides.
+            if explore and not verdict.still_unsafe:
                 reward = self.collision_reward * self.config.reward_scale
                 self.buffer.add(observation, proposed, reward, observation, True)
         return verdict.replacement

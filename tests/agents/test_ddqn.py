@@ -5,6 +5,7 @@ from torch import nn
 
 import mixed_traffic
 from agents.ddqn import DDQN, SafeDDQN, double_dqn_targets
+from mixed_traffic.actions import BRAKE, HOLD, KEEP, LEFT, action_index
 from mixed_traffic.learner import CheckpointError, Transition, make_learner
 
 
@@ -107,19 +108,35 @@ def test_checkpoint_roundtrip_and_clear_errors(tmp_path):
         safe.load(tmp_path / "full.pt")
 
 
-def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience():
+def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience(write_scenario):
+    alone = write_scenario(
+        'schema = 1\nname = "alone"\n[road]\nlength = 300.0\nlanes = 2\nlane_width = 3.5\n'
+        "[ego]\nlane = 1\nx = 20.0\nspeed = 10.0\n"
+    )
+    env = mixed_traffic.ego_env(alone)
+    observation, _ = env.reset(seed=0)
+    learner = SafeDDQN(env.scenario, seed=0)
+    learner.epsilon = 0.0
+    learner.greedy = lambda obs: action_index(LEFT, HOLD)  # it insists on leaving the road
+    sent = learner.act(observation, env.snapshot(), explore=True)
+    assert sent == action_index(KEEP, HOLD) and learner.interventions == 1
+    assert learner.buffer.size == 1 and learner.buffer.action[0] == action_index(LEFT, HOLD)
+    assert learner.buffer.terminal[0] == 1.0
+    assert learner.buffer.reward[0].item() == pytest.approx(-2000 * learner.config.reward_scale)
+    # evaluation (explore=False) is supervised too, but stores nothing
+    assert learner.act(observation, env.snapshot(), explore=False) == action_index(KEEP, HOLD)
+    assert learner.buffer.size == 1
+    with pytest.raises(ValueError, match="snapshot"):
+        learner.act(observation)
+
+
+def test_safe_ddqn_stores_nothing_where_every_action_is_unsafe():
     env = mixed_traffic.ego_env("paper-two-lane")
     observation, _ = env.reset(seed=0)
     learner = SafeDDQN(env.scenario, seed=0)
     learner.begin_epoch(0)  # epsilon 1: random proposals
     sent = [learner.act(observation, env.snapshot(), explore=True) for _ in range(30)]
-    # at the paper's start the green MV is about to cut in: every action is replaced by keep lane + brake
-    assert set(sent) == {3}
-    assert learner.interventions == 30 and learner.buffer.size == 30
-    assert bool((learner.buffer.terminal[:30] == 1.0).all())
-    assert np.allclose(learner.buffer.reward[:30].numpy(), -2000 * learner.config.reward_scale)
-    # evaluation (explore=False) is supervised too, but stores nothing
-    learner.act(observation, env.snapshot(), explore=False)
-    assert learner.buffer.size == 30
-    with pytest.raises(ValueError, match="snapshot"):
-        learner.act(observation)
+    # at the paper's start the green MV is about to cut in: every action is replaced by keep lane + brake,
+    # and since even that is judged unsafe, no proposal is blamed for it
+    assert set(sent) == {action_index(KEEP, BRAKE)} and learner.interventions == 30
+    assert learner.last_verdict.still_unsafe and learner.buffer.size == 0
