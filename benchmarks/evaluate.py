@@ -6,7 +6,8 @@ For each worker count it evaluates every submission in turn (the CLI's path: san
 worker processes), writes the results to ``OUT/workers-W/NAME.json`` and prints the wall
 time per submission and in all, the workers' CPU time (what the wall time would be on
 idle cores, times the workers), the episodes played, and the speed-up over the first
-worker count. It also checks that every worker count gave byte-identical results.
+worker count. It also checks that every worker count gave byte-identical results (but for the commit,
+which moves if someone commits during the measurement).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 
 from mixed_traffic.benchmark import evaluate, get_suite, load_submission, write_results
 from mixed_traffic.benchmark.results import dumps
+from mixed_traffic.leaderboard import compared
 
 BASELINES = ["safe-ddqn", "ddqn", "rule-based", "cruise", "random"]
 
@@ -46,7 +48,7 @@ def main() -> None:
             cpu = timing["worker_cpu_seconds"]
             row[name] = {"seconds": round(seconds, 1), "worker_cpu_seconds": cpu, "seeds_played": played}
             write_results(Path(args.out) / f"workers-{workers}" / f"{name}.json", results)
-            texts.setdefault(name, set()).add(dumps(results))
+            texts.setdefault(name, set()).add(dumps(compared(results)))  # all but commit and version
             print(f"workers {workers}  {name:12s} {seconds:7.1f} s  {cpu:7.1f} CPU s  {played:5d} episodes", flush=True)
         cpu_total = round(sum(r["worker_cpu_seconds"] for r in row.values()), 1)
         report[workers] = {"total_seconds": round(total, 1), "worker_cpu_seconds": cpu_total, "submissions": row}
