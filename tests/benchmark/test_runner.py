@@ -95,3 +95,13 @@ def test_the_training_track_counts_what_the_training_loop_records(submissions, t
     seed_1 = results["training"]["per_seed"]["1"]
     assert seed_1["outcome"] == [e["outcome"] for e in epochs]
     assert seed_1["return"] == [e["return"] for e in epochs]
+
+
+def test_a_corrupted_checkpoint_fails_the_submission_not_the_harness(submissions, tiny_suite):
+    folder = submissions / "broken-weights"
+    folder.mkdir()
+    (folder / "model.pt").write_bytes(b"not a checkpoint at all")
+    toml = 'name = "broken-weights"\n[agent]\nlearner = "ddqn"\ncheckpoint = "model.pt"\n'
+    (folder / "submission.toml").write_text(toml)
+    with pytest.raises(SubmissionError, match="CheckpointError: checkpoint .*model.pt is truncated or corrupted"):
+        run(submissions, "broken-weights", tiny_suite, episodes=2)
