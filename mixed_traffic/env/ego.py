@@ -18,6 +18,7 @@ Version history: v0, first release.
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 
 from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv
 from mixed_traffic.scenario import Scenario
@@ -51,9 +52,9 @@ class EgoEnv(gym.Env):
     def step(self, action):
         if self._observations is None:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
-            raise ValueError(f"action must be an int in 0..{self.action_space.n - 1}, got {action!r}")
-        actions = self.parallel.with_mv_actions(self._observations, ego=int(action))
+        if isinstance(action, np.ndarray) and action.ndim == 0:  # what stable-baselines3 passes
+            action = action.item()
+        actions = self.parallel.with_mv_actions(self._observations, ego=action)  # the parallel env checks it
         observations, rewards, terminations, truncations, infos = self.parallel.step(actions)
         self._observations = observations
         return observations[EGO], rewards[EGO], terminations[EGO], truncations[EGO], infos[EGO]

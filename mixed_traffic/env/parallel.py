@@ -151,7 +151,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         """An action for every live MV from its policy in ``mv_policies``, plus the ego's."""
         actions = {name: int(self.mv_policies[name].act(observations[name])) for name in self.agents if name != EGO}
         if ego is not None:
-            actions[EGO] = int(ego)
+            actions[EGO] = ego
         return actions
 
     def step(self, actions: dict[str, int]):
