@@ -35,8 +35,18 @@ def cmd_train(args) -> int:
     return 0
 
 
+def require_matplotlib() -> None:
+    """Fail before hours of training, not after, when the figures cannot be drawn."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise CommandError("the figures need matplotlib: pip install 'mixed-traffic[plot]'")
+
+
 def cmd_reproduce(args) -> int:
     from mixed_traffic.reproduce import Plan, reproduce, table_markdown
+
+    require_matplotlib()
 
     plan = Plan.quick() if args.quick else Plan()
     overrides = {k: v for k, v in (("epochs", args.epochs), ("seeds", tuple(args.seeds) if args.seeds else None)) if v}
@@ -52,6 +62,8 @@ def cmd_reproduce(args) -> int:
 
 def cmd_plot(args) -> int:
     from mixed_traffic.plots import plot_runs
+
+    require_matplotlib()
 
     try:
         written = plot_runs(args.folders, args.out or args.folders[0])
