@@ -6,36 +6,5 @@ repository's ``scenarios/`` folder and ship inside the package as
 (``"paper-two-lane"``) or a path to a ``.toml`` file.
 """
 
-from mixed_traffic.scenarios import (
-    SCHEMA_VERSION,
-    EgoSpec,
-    InflowSpec,
-    MVSpec,
-    Problem,
-    RewardConfig,
-    SafetyConfig,
-    Scenario,
-    ScenarioError,
-    builtin_descriptions,
-    builtin_folder,
-    builtin_names,
-    load_scenario,
-    load_template,
-)
-
-__all__ = [
-    "SCHEMA_VERSION",
-    "EgoSpec",
-    "InflowSpec",
-    "MVSpec",
-    "Problem",
-    "RewardConfig",
-    "SafetyConfig",
-    "Scenario",
-    "ScenarioError",
-    "builtin_descriptions",
-    "builtin_folder",
-    "builtin_names",
-    "load_scenario",
-    "load_template",
-]
+from mixed_traffic.scenarios import *  # noqa: F403  (the same names, one list of them)
+from mixed_traffic.scenarios import __all__  # noqa: F401
