@@ -29,11 +29,11 @@ import os
 
 import numpy as np
 
-from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
+from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, action_index
 from mixed_traffic.decisions import EGO_HOLD, DecisionLog, first_blocked_mv, situations_of, varied_start
 from mixed_traffic.drivers.following import IDMParams, idm_acceleration
 from mixed_traffic.drivers.observation import SIDES, MVObs
-from mixed_traffic.drivers.regret_driver import LANE_CHANGE_DONE_OFFSET
+from mixed_traffic.drivers.regret_driver import lane_change_step
 from mixed_traffic.env import render
 from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv
 from mixed_traffic.scenario import load_scenario
@@ -142,13 +142,8 @@ class DriveSession:
         return actions
 
     def _lateral(self, obs: np.ndarray, lane: int) -> int:
-        if self.target_lane is None:
-            return KEEP
-        if lane != self.target_lane:
-            return LEFT if self.target_lane > lane else RIGHT
-        if abs(float(obs[MVObs.LANE_OFFSET])) < LANE_CHANGE_DONE_OFFSET:
-            self.target_lane = None
-        return KEEP
+        lateral, self.target_lane = lane_change_step(obs, lane, self.target_lane)
+        return lateral
 
     def _longitudinal(self, obs: np.ndarray) -> int:
         if self.held["accelerate"] != self.held["brake"]:

@@ -20,6 +20,21 @@ from mixed_traffic.drivers.regret import RegretParams, net_advantage
 LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
 
 
+def lane_change_step(obs: np.ndarray, lane: int, target_lane: int | None) -> tuple[int, int | None]:
+    """The lateral part of the action for a lane change under way, and the target lane after it.
+
+    Steer towards ``target_lane`` until the vehicle's centre is in it; lane keeping then
+    centres it, and the change ends (target ``None``) within ``LANE_CHANGE_DONE_OFFSET``.
+    """
+    if target_lane is None:
+        return KEEP, None
+    if lane != target_lane:
+        return (LEFT if target_lane > lane else RIGHT), target_lane
+    if abs(float(obs[MVObs.LANE_OFFSET])) < LANE_CHANGE_DONE_OFFSET:
+        return KEEP, None
+    return KEEP, target_lane
+
+
 def is_blocked(obs: np.ndarray, sensing_range: float) -> bool:
     """A slower leader within sensing range: the driver has a lane-change decision to make."""
     return bool(obs[MVObs.LEADER_GAP] < sensing_range and obs[MVObs.LEADER_SPEED] < obs[MVObs.BEST_SPEED])
@@ -99,13 +114,8 @@ class RegretDriver:
         return action_index(lateral, self._longitudinal(obs))
 
     def _lateral(self, obs: np.ndarray, lane: int) -> int:
-        if self.target_lane is None:
-            return KEEP
-        if lane != self.target_lane:
-            return LEFT if self.target_lane > lane else RIGHT
-        if abs(float(obs[MVObs.LANE_OFFSET])) < LANE_CHANGE_DONE_OFFSET:
-            self.target_lane = None
-        return KEEP
+        lateral, self.target_lane = lane_change_step(obs, lane, self.target_lane)
+        return lateral
 
     def _longitudinal(self, obs: np.ndarray) -> int:
         v, v_b = float(obs[MVObs.SPEED]), float(obs[MVObs.BEST_SPEED])
