@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mixed_traffic.fileio import atomic_write
 from mixed_traffic.training import read_jsonl
 
 COLOURS = {"safe-ddqn": "tab:blue", "ddqn": "tab:red"}
@@ -113,8 +114,6 @@ def _band(ax, x, curves: np.ndarray, agent: str, seeds: int, marker=None) -> Non
 
 
 def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp.png")
     fig.tight_layout()
-    fig.savefig(tmp, dpi=120)
-    os.replace(tmp, path)
+    atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=120), sync=False)
     return path

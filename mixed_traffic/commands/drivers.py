@@ -9,15 +9,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from mixed_traffic.cli import CommandError
-from mixed_traffic.drivers.data import DecisionDataError, read_decisions, write_decisions, write_text_atomic
+from mixed_traffic.drivers.data import DecisionDataError, read_decisions, write_decisions
 from mixed_traffic.drivers.profile import DriverProfile, ProfileError, load_profile, save_profile
+from mixed_traffic.fileio import atomic_write, atomic_write_text
 from mixed_traffic.scenario import ScenarioError
 
 
@@ -38,7 +37,7 @@ def cmd_fit(args) -> int:
         result = fit(data, starts=args.starts, folds=args.folds, seed=args.seed, progress=bar.update)
     print(fit_summary(result))
     if args.json:
-        write_text_atomic(args.json, json.dumps({"data": str(args.data), **result.to_dict()}, indent=2) + "\n")
+        atomic_write_text(args.json, json.dumps({"data": str(args.data), **result.to_dict()}, indent=2) + "\n")
     if args.out:
         name = args.name or Path(args.out).stem
         description = f"Fitted to {result.n} decisions in {Path(args.data).name} (accuracy {result.accuracy:.2%})."
@@ -99,14 +98,8 @@ def cmd_plot(args) -> int:
         raise CommandError(f"--v-f-max ({args.v_f_max}) must exceed v_c ({v_c})")
     figure = boundary_figure(profiles, args.v_s, v_c, args.v_b, args.v_f_max, args.d_max)
     out = Path(args.out)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        figure.savefig(tmp, format=out.suffix.lstrip(".") or "png", dpi=120)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    file_format = out.suffix.lstrip(".") or "png"
+    atomic_write(out, lambda handle: figure.savefig(handle, format=file_format, dpi=120), sync=False)
     print(f"decision boundaries of {', '.join(p.name for p in profiles)} written to {out}")
     return 0
 

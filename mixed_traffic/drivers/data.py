@@ -28,11 +28,12 @@ from __future__ import annotations
 import gc
 import io
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from mixed_traffic.fileio import atomic_write_text
 
 COLUMNS = ("v_s", "v_c", "v_f", "v_b", "d", "decision")
 NUMERIC = COLUMNS[:-1]
@@ -214,16 +215,4 @@ def decisions_csv(data: DecisionData, extra: dict[str, np.ndarray] | None = None
 
 def write_decisions(data: DecisionData, path: str | os.PathLike, extra: dict[str, np.ndarray] | None = None) -> None:
     """Write a decision CSV atomically (a temporary file beside it, then a rename)."""
-    write_text_atomic(path, decisions_csv(data, extra))
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, decisions_csv(data, extra))
