@@ -3,6 +3,7 @@
 import mixed_traffic
 env = mixed_traffic.ego_env("paper-two-lane")          # gymnasium.Env, MVs drive themselves
 penv = mixed_traffic.parallel_env("paper-two-lane")    # pettingzoo.ParallelEnv, MVs are agents
+envs = mixed_traffic.vector_env(4, "paper-two-lane", mode="async")  # gymnasium VectorEnv of ego envs
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from mixed_traffic.drivers.regret_driver import RegretDriver
 from mixed_traffic.env.ego import EgoEnv
 from mixed_traffic.env.parallel import MixedTrafficParallelEnv
 from mixed_traffic.scenario import Scenario, ScenarioError, builtin_names, load_scenario
+from mixed_traffic.vector import sb3_vec_env, vector_env
 
 try:
     __version__ = version("mixed-traffic")
@@ -52,5 +54,7 @@ __all__ = [
     "ego_env",
     "load_scenario",
     "parallel_env",
+    "sb3_vec_env",
+    "vector_env",
     "__version__",
 ]
