@@ -40,34 +40,43 @@ class DDQNConfig:
 
 
 class ReplayBuffer:
-    """A ring buffer of transitions in preallocated CPU tensors (sampling indexes them directly)."""
+    """A ring buffer of transitions, one row each in a preallocated CPU tensor.
+
+    A row is ``obs | next_obs | action | reward | terminal``: sampling a mini-batch is one
+    ``index_select`` instead of one per field. The fields are column views of the rows.
+    """
 
     FIELDS = ("obs", "next_obs", "action", "reward", "terminal")
 
     def __init__(self, capacity: int, obs_size: int = EGO_OBS_SIZE):
-        self.capacity = capacity
-        self.obs = torch.zeros((capacity, obs_size), dtype=torch.float32)
-        self.next_obs = torch.zeros((capacity, obs_size), dtype=torch.float32)
-        self.action = torch.zeros(capacity, dtype=torch.int64)
-        self.reward = torch.zeros(capacity, dtype=torch.float32)
-        self.terminal = torch.zeros(capacity, dtype=torch.float32)
-        self._views = [t.numpy() for t in (self.obs, self.next_obs, self.action, self.reward, self.terminal)]
+        self.capacity, self.obs_size = capacity, obs_size
+        k = obs_size
+        self.rows = torch.zeros((capacity, 2 * k + 3), dtype=torch.float32)
+        self.obs, self.next_obs = self.rows[:, :k], self.rows[:, k : 2 * k]
+        self.action, self.reward, self.terminal = self.rows[:, 2 * k], self.rows[:, 2 * k + 1], self.rows[:, 2 * k + 2]
+        self._rows = self.rows.numpy()  # a numpy view: cheap element writes
         self.size = 0
         self.cursor = 0
 
     def add(self, obs, action: int, reward: float, next_obs, terminal: bool) -> None:
-        i = self.cursor
-        o, n, a, r, t = self._views  # numpy views of the tensors: cheap element writes
-        o[i], a[i], r[i], n[i], t[i] = obs, action, reward, next_obs, float(terminal)
-        self.cursor = (i + 1) % self.capacity
+        row, k = self._rows[self.cursor], self.obs_size
+        row[:k], row[k : 2 * k] = obs, next_obs
+        row[2 * k], row[2 * k + 1], row[2 * k + 2] = action, reward, float(terminal)
+        self.cursor = (self.cursor + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, index: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        return tuple(getattr(self, name)[index] for name in self.FIELDS)
+    def sample(self, index: torch.Tensor, device: torch.device | None = None) -> tuple[torch.Tensor, ...]:
+        """(obs, next_obs, action (int64), reward, terminal) of the rows ``index``."""
+        batch, k = self.rows.index_select(0, index), self.obs_size
+        if device is not None:
+            batch = batch.to(device)
+        return batch[:, :k], batch[:, k : 2 * k], batch[:, 2 * k].long(), batch[:, 2 * k + 1], batch[:, 2 * k + 2]
 
     def state_dict(self) -> dict:
         n = self.size
-        return {"size": n, "cursor": self.cursor, **{k: getattr(self, k)[:n].clone() for k in self.FIELDS}}
+        state = {"size": n, "cursor": self.cursor, **{k: getattr(self, k)[:n].clone() for k in self.FIELDS}}
+        state["action"] = state["action"].long()
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         n = int(state["size"])
@@ -91,9 +100,54 @@ class QNetwork(nn.Sequential):
         x = torch.relu(F.linear(x, second.weight, second.bias))
         return F.linear(x, last.weight, last.bias)
 
+    def huber_backward(self, obs: torch.Tensor, action: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """The mean Huber (smooth L1) loss of Q(obs, action) against ``y``, its gradient
+        written by hand into each parameter's ``.grad``; returns the loss.
 
-def q_network(hidden: int) -> nn.Module:
+        The same gradient autograd computes (a test holds them equal), in a third of the time
+        on the CPU: for a network this small, autograd's bookkeeping costs more than the
+        arithmetic. Call it under ``torch.no_grad()``; the ``.grad`` tensors must exist.
+        """
+        first, _, second, _, last = self
+        h1 = torch.relu(F.linear(obs, first.weight, first.bias))
+        h2 = torch.relu(F.linear(h1, second.weight, second.bias))
+        q = F.linear(h2, last.weight, last.bias)
+        taken = action[:, None]
+        q_taken = q.gather(1, taken).squeeze(1)
+        loss = F.smooth_l1_loss(q_taken, y)
+        d_q = torch.zeros_like(q).scatter_(1, taken, (q_taken - y).clamp_(-1.0, 1.0)[:, None] / len(obs))
+        torch.mm(d_q.t(), h2, out=last.weight.grad)
+        torch.sum(d_q, 0, out=last.bias.grad)
+        d_h2 = (d_q @ last.weight).mul_(h2 > 0)
+        torch.mm(d_h2.t(), h1, out=second.weight.grad)
+        torch.sum(d_h2, 0, out=second.bias.grad)
+        d_h1 = (d_h2 @ second.weight).mul_(h1 > 0)
+        torch.mm(d_h1.t(), obs, out=first.weight.grad)
+        torch.sum(d_h1, 0, out=first.bias.grad)
+        return loss
+
+
+def q_network(hidden: int) -> QNetwork:
     return QNetwork(hidden)
+
+
+def flatten_parameters(module: nn.Module) -> torch.Tensor:
+    """One flat tensor that holds all of ``module``'s parameters (they become views of it),
+    with a flat ``.grad`` whose views are the parameters' ``.grad``.
+
+    Adam on one tensor is one short step instead of one per layer. Call it after moving the
+    module to its device (moving it again would undo the views).
+    """
+    params = list(module.parameters())
+    flat = torch.cat([p.detach().reshape(-1) for p in params])
+    flat.grad = torch.zeros_like(flat)
+    offset = 0
+    for p in params:
+        n = p.numel()
+        p.data = flat[offset : offset + n].view_as(p)
+        p.grad = flat.grad[offset : offset + n].view_as(p)
+        offset += n
+    return flat
 
 
 def double_dqn_targets(online: nn.Module, target: nn.Module, reward, next_obs, terminal, gamma: float):
@@ -122,7 +176,8 @@ class DDQN(Learner):
         self.online.to(self.device)
         self.target.to(self.device)
         self.target.load_state_dict(self.online.state_dict())
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=self.config.learning_rate, fused=True)
+        self.parameters = flatten_parameters(self.online)
+        self.optimizer = torch.optim.Adam([self.parameters], lr=self.config.learning_rate, foreach=False)
         self.buffer = ReplayBuffer(self.config.buffer_size)
         self.rng = np.random.default_rng(seed)  # exploration
         self.sampler = torch.Generator().manual_seed(seed)  # mini-batches (on the CPU: same on every device)
@@ -156,13 +211,11 @@ class DDQN(Learner):
         if b.size < max(c.learning_starts, c.batch_size):
             return {}
         index = torch.randint(0, b.size, (c.batch_size,), generator=self.sampler)
-        obs, next_obs, action, reward, terminal = (t.to(self.device) for t in b.sample(index))
+        obs, next_obs, action, reward, terminal = b.sample(index, self.device)
         y = double_dqn_targets(self.online, self.target, reward, next_obs, terminal, c.gamma)
-        q = self.online(obs).gather(1, action[:, None]).squeeze(1)
-        loss = nn.functional.smooth_l1_loss(q, y)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.optimizer.step()
+        with torch.no_grad():
+            loss = self.online.huber_backward(obs, action, y)
+            self.optimizer.step()
         self.updates += 1
         if self.updates % c.target_update_steps == 0:
             self.target.load_state_dict(self.online.state_dict())

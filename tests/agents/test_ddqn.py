@@ -4,7 +4,7 @@ import torch
 from torch import nn
 
 import mixed_traffic
-from agents.ddqn import DDQN, SafeDDQN, double_dqn_targets
+from agents.ddqn import DDQN, QNetwork, SafeDDQN, double_dqn_targets, flatten_parameters
 from mixed_traffic.actions import BRAKE, HOLD, KEEP, LEFT, action_index
 from mixed_traffic.learner import CheckpointError, Transition, make_learner
 
@@ -30,6 +30,25 @@ def test_double_dqn_target_matches_a_hand_computed_batch():
     assert torch.allclose(got, expected)
     # plain DQN would have taken max_a Q_target: 6 for row 0 and 4 (a = 2: 1*1 + 4 + 1 = 6) for row 1
     assert got[1] != pytest.approx(-1.0 + 0.9 * 6.0)
+
+
+def test_the_hand_written_gradient_is_autograds():
+    torch.manual_seed(0)
+    net, reference = QNetwork(64), QNetwork(64)
+    reference.load_state_dict(net.state_dict())
+    flat = flatten_parameters(net)
+    obs, action = torch.randn(256, 12), torch.randint(0, 9, (256,))
+    y = torch.randn(256) * 3.0  # errors on both sides of the Huber loss's kink
+    with torch.no_grad():
+        loss = net.huber_backward(obs, action, y)
+    expected = nn.functional.smooth_l1_loss(reference(obs).gather(1, action[:, None]).squeeze(1), y)
+    expected.backward()
+    assert loss.item() == pytest.approx(expected.item())
+    for p, q in zip(net.parameters(), reference.parameters(), strict=True):
+        assert torch.allclose(p.grad, q.grad, atol=1e-7)
+    # the parameters are views of the flat tensor the optimiser steps
+    flat.add_(1.0)
+    assert torch.equal(next(net.parameters()), next(reference.parameters()) + 1.0)
 
 
 def test_epsilon_anneals_linearly_over_1000_epochs_then_stays():
