@@ -7,13 +7,17 @@ A run folder holds:
 | ``run.json``    | what was asked: agent, scenario, seed, epochs, options                       |
 | ``epochs.jsonl``| one JSON line per training epoch, appended as each ends                      |
 | ``evals.jsonl`` | one JSON line per greedy evaluation episode (every ``eval_every`` epochs)    |
-| ``checkpoint.pt``| everything needed to resume, rewritten atomically after every epoch        |
+| ``checkpoint.pt``| everything needed to resume, rewritten atomically (see below)              |
 | ``model.pt``    | the final weights only (small: what a submission ships)                      |
 | ``summary.json``| the run's figures, written at the end                                       |
 
 A run killed at any moment resumes with ``resume=True`` from its last checkpoint: the
-record files are cut back to what the checkpoint had seen, so no completed epoch's
-record is lost and none is written twice. Checkpoints hold tensors and plain values
+record files are cut back to what the checkpoint had seen and the epochs after it are
+played again, exactly as before (resuming is exact), so no completed epoch's record is
+lost and none is written twice. The checkpoint is rewritten after an epoch once
+``checkpoint_seconds`` have passed since the last one (30 s; 0: after every epoch),
+after every evaluation and at the end: with a full replay buffer it is ~10 MB and ~0.1 s
+to write, which after every epoch would be a fifth of a reproduction's time. Checkpoints hold tensors and plain values
 only and load with ``torch.load(weights_only=True)``.
 
 Seeds: training epoch ``e`` of seed ``s`` resets the env with ``s * 100_000 + e``;
@@ -52,6 +56,7 @@ class RunConfig:
     eval_every: int = 50  # epochs between greedy evaluations
     eval_episodes: int = 3
     device: str = "cpu"
+    checkpoint_seconds: float = 30.0  # rewrite checkpoint.pt at most this often (0: after every epoch)
     options: dict = field(default_factory=dict)  # passed to the learner
 
 
@@ -126,6 +131,7 @@ class Run:
             self._resume()
         else:
             self._start()
+        self._saved_at = time.perf_counter()
 
     def _start(self) -> None:
         if self.checkpoint.exists() or (self.folder / "epochs.jsonl").exists():
@@ -166,6 +172,7 @@ class Run:
 
         state = {"learner": self.learner.state_dict(full=True), "loop": self.loop}
         atomic_write(self.checkpoint, lambda handle: torch.save(state, handle), sync=False)
+        self._saved_at = time.perf_counter()
 
     def evaluate(self, epoch: int) -> list[dict]:
         records = []
@@ -222,7 +229,8 @@ class Run:
             self._append("evals.jsonl", evals)
             loop["last_eval_return"] = sum(e["return"] for e in evals) / len(evals)
         loop["epochs_done"] = epoch + 1
-        self._save_checkpoint()
+        if evals or time.perf_counter() - self._saved_at >= cfg.checkpoint_seconds or epoch + 1 == cfg.epochs:
+            self._save_checkpoint()
         if bar is not None:
             bar.set_postfix(
                 collisions=loop["collisions"],

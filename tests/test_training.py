@@ -4,7 +4,7 @@ import pytest
 
 from mixed_traffic.cli import main
 from mixed_traffic.reproduce import Plan, reproduce
-from mixed_traffic.training import RunError, read_jsonl, train
+from mixed_traffic.training import Run, RunError, read_jsonl, train
 
 SHORT = """
 schema = 1
@@ -100,6 +100,30 @@ def test_resume_continues_the_epoch_count_and_keeps_every_record(tmp_path, short
     train(straight, "ddqn", scenario=short, epochs=6, seed=0, eval_every=2)
     strip = lambda rs: [{k: v for k, v in r.items() if k not in ("seconds", "wall_time")} for r in rs]  # noqa: E731
     assert strip(read_jsonl(straight / "epochs.jsonl")) == strip(after)
+
+
+def test_a_run_killed_after_its_last_checkpoint_replays_the_epochs_since(tmp_path, short, monkeypatch):
+    folder = tmp_path / "run"
+    one_epoch = Run._one_epoch
+
+    def killed_at_epoch_4(self, bar):
+        if self.loop["epochs_done"] == 4:
+            raise KeyboardInterrupt
+        one_epoch(self, bar)
+
+    monkeypatch.setattr(Run, "_one_epoch", killed_at_epoch_4)
+    settings = {"scenario": short, "seed": 0, "eval_every": 3, "checkpoint_seconds": 1e9}
+    with pytest.raises(KeyboardInterrupt):
+        train(folder, "ddqn", epochs=6, **settings)  # checkpoints after epoch 2 (an evaluation) only
+    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == [0, 1, 2, 3]
+    monkeypatch.setattr(Run, "_one_epoch", one_epoch)
+    train(folder, "ddqn", epochs=6, resume=True, **settings)
+    straight = tmp_path / "straight"
+    train(straight, "ddqn", epochs=6, **settings)
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in ("seconds", "wall_time")} for r in rs]  # noqa: E731
+    for name in ("epochs.jsonl", "evals.jsonl"):
+        assert strip(read_jsonl(folder / name)) == strip(read_jsonl(straight / name))
+    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == list(range(6))
 
 
 def test_resume_without_a_checkpoint_and_with_another_agent_fail_clearly(tmp_path, short):
