@@ -20,6 +20,10 @@ trajectories.
 Autoreset is Gymnasium's ``"NextStep"`` by default: the step after an episode ends returns
 the next episode's first observation (reward 0, not terminated), ignoring its action.
 
+Infos are batched as Gymnasium does (a dict of arrays over sub-envs, with ``_key`` masks).
+Every MV's info (``info["mvs"]``) is most of that cost in dense traffic (44% of a sync step
+on ``dense-highway``): ``mv_infos=False`` leaves it out.
+
 Each sub-env's :meth:`EgoEnv.snapshot` (what the safety supervisor checks an action
 against): ``envs.call("snapshot")``, a tuple over sub-envs, in sync and async mode alike
 (async pickles it back from the workers); with SB3, ``vec.env_method("snapshot")``.
@@ -79,6 +83,27 @@ def _widened(array: np.ndarray, value: Any) -> np.ndarray:
     return widened
 
 
+class _WithoutMVInfos(gym.Wrapper):
+    """The ego env without ``info["mvs"]``."""
+
+    def reset(self, **kwargs):
+        observation, info = self.env.reset(**kwargs)
+        return observation, _without_mvs(info)
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, _without_mvs(info)
+
+
+def _without_mvs(info: dict) -> dict:
+    return {key: value for key, value in info.items() if key != "mvs"}
+
+
+def _make_ego_env(scenario: str, render_mode: str | None, mv_infos: bool, overrides: dict) -> gym.Env:
+    env = EgoEnv(scenario, render_mode=render_mode, **overrides)
+    return env if mv_infos else _WithoutMVInfos(env)
+
+
 class SyncVectorEnv(_InfoMixin, gym.vector.SyncVectorEnv):
     """``gymnasium.vector.SyncVectorEnv`` whose infos may change type across sub-envs."""
 
@@ -100,6 +125,7 @@ def vector_env(
     mode: str = "sync",
     *,
     render_mode: str | None = None,
+    mv_infos: bool = True,
     autoreset_mode: str | gym.vector.AutoresetMode = gym.vector.AutoresetMode.NEXT_STEP,
     context: str | None = None,
     **overrides,
@@ -109,10 +135,11 @@ def vector_env(
     ``mode="sync"`` steps them one after another in this process; ``"async"`` runs each in
     its own worker process (``context``: the multiprocessing start method, default the
     platform's). ``autoreset_mode`` is Gymnasium's (``"NextStep"``, ``"SameStep"``,
-    ``"Disabled"``). ``render_mode`` and the scenario ``overrides`` go to every sub-env.
+    ``"Disabled"``). ``mv_infos=False`` drops every MV's info (``info["mvs"]``), the bulk of
+    the batching cost. ``render_mode`` and the scenario ``overrides`` go to every sub-env.
     """
     _check(num_envs, mode)
-    make = functools.partial(EgoEnv, scenario, render_mode=render_mode, **overrides)
+    make = functools.partial(_make_ego_env, scenario, render_mode, mv_infos, overrides)
     env_fns = [make] * int(num_envs)
     if mode == "sync":
         if context is not None:

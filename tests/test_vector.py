@@ -136,3 +136,15 @@ def test_a_start_method_with_sync_mode_is_an_error():
 def test_a_bad_scenario_or_override_fails_before_any_worker_starts():
     with pytest.raises(mixed_traffic.ScenarioError, match="unknown scenario"):
         mixed_traffic.vector_env(2, "no-such-road", "async")
+
+
+def test_without_mv_infos_the_trajectories_are_the_same_and_infos_have_no_mvs():
+    actions = actions_for(2, 20)
+    with_mvs = run_vector(mixed_traffic.vector_env(2, "paper-random", **SHORT), 9, actions)
+    envs = mixed_traffic.vector_env(2, "paper-random", mv_infos=False, **SHORT)
+    _, info = envs.reset(seed=9)
+    assert "mvs" not in info and "speed" in info
+    assert len(envs.call("snapshot")) == 2  # through the wrapper that drops the MVs' infos
+    without = run_vector(envs, 9, actions)
+    for a, b in zip(with_mvs, without, strict=True):
+        np.testing.assert_array_equal(a, b)

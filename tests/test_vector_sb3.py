@@ -5,12 +5,14 @@ import torch
 import mixed_traffic
 
 sb3 = pytest.importorskip("stable_baselines3")
+from stable_baselines3.common.logger import Logger  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv  # noqa: E402
 
 
 def train_ppo(seed: int, steps: int = 256):
     vec = mixed_traffic.sb3_vec_env(2, "paper-two-lane", seed=seed)
     model = sb3.PPO("MlpPolicy", vec, n_steps=64, batch_size=64, n_epochs=2, seed=seed, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a folder in /tmp
     initial = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=steps)
     return model, initial
