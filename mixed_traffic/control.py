@@ -28,7 +28,11 @@ MIN_STEER_SPEED = 0.5  # [m/s] below this the bicycle inversion uses this speed
 
 
 class PID:
-    """PID loops on (n,) error arrays, with a clamped integral (anti-windup)."""
+    """PID loops on (n,) error arrays, with a clamped integral (anti-windup).
+
+    A term whose gain is 0 is not computed (its integral stays 0): these loops run at
+    every physics step, where each numpy call on a few vehicles costs more than its sums.
+    """
 
     def __init__(self, n: int, kp: float, ki: float = 0.0, kd: float = 0.0, integral_limit: float = 1.0):
         self.kp, self.ki, self.kd, self.integral_limit = kp, ki, kd, integral_limit
@@ -36,10 +40,15 @@ class PID:
         self.previous: np.ndarray | None = None
 
     def __call__(self, error: np.ndarray, dt: float) -> np.ndarray:
-        self.integral = clip(self.integral + error * dt, -self.integral_limit, self.integral_limit)
-        derivative = 0.0 if self.previous is None else (error - self.previous) / dt
-        self.previous = error
-        return self.kp * error + self.ki * self.integral + self.kd * derivative
+        out = self.kp * error
+        if self.ki:
+            self.integral = clip(self.integral + error * dt, -self.integral_limit, self.integral_limit)
+            out = out + self.ki * self.integral
+        if self.kd:
+            if self.previous is not None:
+                out = out + self.kd * ((error - self.previous) / dt)
+            self.previous = error
+        return out
 
 
 @dataclass(frozen=True)
@@ -75,7 +84,8 @@ class LowLevelController:
     def lateral_speed_target(self, y: np.ndarray, v_y: np.ndarray) -> np.ndarray:
         """[m/s] the commanded lateral speed, or lane keeping's where ``v_y`` is 0."""
         road = self.world.road
-        centre = road.lane_center(road.lane_of(y))
+        lane = clip(np.floor(y / road.lane_width), 0, road.n_lanes - 1)  # road.lane_of, as floats
+        centre = (lane + 0.5) * road.lane_width  # road.lane_center
         return np.where(v_y != 0.0, v_y, self.gains.lane_keep_gain * (centre - y))
 
     def apply(self, v_y: np.ndarray, a_x: np.ndarray, dt: float) -> None:

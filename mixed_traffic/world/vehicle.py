@@ -37,11 +37,17 @@ class VehicleSpec:
 
 
 class SpecArrays:
-    """The fields of many VehicleSpecs as (n,) arrays: ``specs.length[i]`` is vehicle i's."""
+    """The fields of many VehicleSpecs as (n,) arrays: ``specs.length[i]`` is vehicle i's.
+
+    Also the few derived arrays the tyre update needs at every step (computed once here,
+    not once a step: on a few vehicles a numpy call costs more than its arithmetic).
+    """
 
     def __init__(self, specs: list[VehicleSpec]):
         for f in fields(VehicleSpec):
             setattr(self, f.name, np.array([getattr(s, f.name) for s in specs], dtype=float))
+        self.friction_accel = self.tyre_friction * GRAVITY  # [m/s^2] the most sideways grip can give
+        self.min_steer = -self.max_steer  # [rad]
 
 
 def make_body(spec: VehicleSpec, x: float, y: float, speed: float, heading: float):
@@ -56,28 +62,27 @@ def make_body(spec: VehicleSpec, x: float, y: float, speed: float, heading: floa
     return body, shape
 
 
-def tyre_update(heading, vx, vy, steer, throttle, specs: SpecArrays, dt: float):
+def tyre_update(cos_h, sin_h, v_long, vx, vy, steer, throttle, specs: SpecArrays, dt: float):
     """This step's velocity, yaw rate and force for every vehicle; all arguments (n,).
 
-    Returns ``(vx, vy, yaw_rate, fx, fy)`` in the world frame.
+    ``cos_h, sin_h``: of the headings; ``v_long``: the speed along the heading (the world
+    has them from reading its state). Returns ``(vx, vy, yaw_rate, fx, fy)`` in the world frame.
     """
-    cos_h, sin_h = np.cos(heading), np.sin(heading)
-    v_long = vx * cos_h + vy * sin_h
-    v_lat = -vx * sin_h + vy * cos_h
+    v_lat = vy * cos_h - vx * sin_h
     # Tyres: cancel sideways slip, as far as friction allows in one step.
-    max_slip_change = specs.tyre_friction * GRAVITY * dt
+    max_slip_change = specs.friction_accel * dt
     v_lat = v_lat - clip(v_lat, -max_slip_change, max_slip_change)
     # Engine and brakes: never reverse, never beyond the top speed.
     throttle = clip(throttle, -1.0, 1.0)
     accel = throttle * np.where(throttle >= 0.0, specs.accel_max, specs.brake_max)
-    accel = clip(accel, -np.maximum(v_long, 0.0) / dt, (specs.max_speed - v_long) / dt)
-    v_long = np.maximum(v_long, 0.0)
+    v_long_ahead = np.maximum(v_long, 0.0)
+    accel = clip(accel, -v_long_ahead / dt, (specs.max_speed - v_long) / dt)
     # Steering: a kinematic bicycle.
-    yaw_rate = v_long * np.tan(clip(steer, -specs.max_steer, specs.max_steer)) / specs.wheelbase
+    yaw_rate = v_long_ahead * np.tan(clip(steer, specs.min_steer, specs.max_steer)) / specs.wheelbase
     force = specs.mass * accel
     return (
-        v_long * cos_h - v_lat * sin_h,
-        v_long * sin_h + v_lat * cos_h,
+        v_long_ahead * cos_h - v_lat * sin_h,
+        v_long_ahead * sin_h + v_lat * cos_h,
         yaw_rate,
         force * cos_h,
         force * sin_h,

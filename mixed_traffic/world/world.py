@@ -13,6 +13,7 @@ rebuilt space is what makes an episode replay exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pymunk
@@ -25,7 +26,7 @@ VEHICLE = 1  # pymunk collision types
 EDGE = 2
 EDGE_RADIUS = 0.1  # [m] the edges are thin walls along the road, a shoulder beyond the lanes
 EDGE_OVERHANG = 200.0  # [m] the edges run on past the road's end and before its start
-_READ = BodyFields.BODY_ID | BodyFields.ANGLE | BodyFields.POSITION | BodyFields.VELOCITY
+_READ = BodyFields.ANGLE | BodyFields.POSITION | BodyFields.VELOCITY  # 5 floats a body
 _WRITE = BodyFields.VELOCITY | BodyFields.ANGULAR_VELOCITY | BodyFields.FORCE
 
 
@@ -42,9 +43,12 @@ class Contact:
         return self.b is None
 
 
-@dataclass(frozen=True)
-class VehicleState:
-    """Every vehicle's kinematic state, as (n,) arrays."""
+class VehicleState(NamedTuple):
+    """Every vehicle's kinematic state, as (n,) arrays.
+
+    A NamedTuple rather than a frozen dataclass: it is built at every physics step, and
+    builds four times faster.
+    """
 
     x: np.ndarray  # [m]
     y: np.ndarray  # [m]
@@ -69,8 +73,10 @@ class World:
         self._index_of: dict[pymunk.Shape, int] = {}
         self._contacts: list[Contact] = []
         self._state: VehicleState | None = None
-        self._native_order: np.ndarray | None = None  # vehicle index of each body, pymunk's order
-        self._body_ids: np.ndarray | None = None
+        self._cos_sin: tuple[np.ndarray, np.ndarray] | None = None  # of the headings, with the state
+        self._rows: np.ndarray | None = None  # (n,) each vehicle's row in pymunk's body order
+        self._commands = np.zeros((0, 5))  # (bodies, 5) what set_space_bodies writes, pymunk's order
+        self._tyre_out = np.zeros((0, 5))  # (n, 5) the tyre update, vehicle order
         self._read, self._write = Buffer(), Buffer()
         self._add_edges()
         self.space.on_collision(VEHICLE, VEHICLE, begin=self._on_vehicles)
@@ -114,7 +120,7 @@ class World:
         self.spec_arrays = SpecArrays(self.specs)
         self.steer = np.append(self.steer, 0.0)
         self.throttle = np.append(self.throttle, 0.0)
-        self._state = self._native_order = None
+        self._state = self._rows = None
         return index
 
     def _on_vehicles(self, arbiter: pymunk.Arbiter, space, data) -> None:
@@ -128,34 +134,41 @@ class World:
     def state(self) -> VehicleState:
         """The state now (read once per step, then cached)."""
         if self._state is None:
+            if self._rows is None:
+                self._learn_native_order()
             self._read.clear()
             get_space_bodies(self.space, _READ, self._read)
-            ids = np.frombuffer(self._read.int_buf(), dtype=np.int64)
-            if self._native_order is None or not np.array_equal(ids, self._body_ids):
-                self._learn_native_order(ids)
             records = np.frombuffer(self._read.float_buf(), dtype=np.float64).reshape(-1, 5)
-            record = np.empty((self.n_vehicles, 5))
-            record[self._native_order] = records[self._is_vehicle]
-            heading, x, y, vx, vy = record.T
-            speed = vx * np.cos(heading) + vy * np.sin(heading)
+            heading, x, y, vx, vy = records[self._rows].T  # a copy: pymunk reuses its buffer
+            cos_h, sin_h = np.cos(heading), np.sin(heading)
+            speed = vx * cos_h + vy * sin_h
             sa = self.spec_arrays
             self._state = VehicleState(x, y, heading, vx, vy, speed, sa.length, sa.width)
+            self._cos_sin = cos_h, sin_h
         return self._state
 
-    def _learn_native_order(self, ids: np.ndarray) -> None:
-        """Map pymunk's body order (which includes the static body) to vehicle indices."""
-        position = {body.id: i for i, body in enumerate(self._bodies)}
-        self._is_vehicle = np.array([i in position for i in ids.tolist()], dtype=bool)
-        self._native_order = np.array([position[i] for i in ids.tolist() if i in position], dtype=np.intp)
-        self._body_ids = ids.copy()
+    def _learn_native_order(self) -> None:
+        """Map pymunk's body order (which includes the static body) to vehicle indices.
+
+        pymunk keeps its bodies in one order while none is added or removed (and none
+        sleeps: sleeping is off), so this runs again only after :meth:`add_vehicle`.
+        """
+        ids = Buffer()
+        get_space_bodies(self.space, BodyFields.BODY_ID, ids)
+        row_of = {body_id: row for row, body_id in enumerate(np.frombuffer(ids.int_buf(), dtype=np.uint64).tolist())}
+        self._rows = np.array([row_of[body.id] for body in self._bodies], dtype=np.intp)
+        self._commands = np.zeros((len(row_of), 5))  # the static body's record stays zero and is ignored
+        self._write.set_float_buf(self._commands.ravel())  # pymunk reads this array itself: filled in place
+        self._tyre_out = np.zeros((self.n_vehicles, 5))
 
     def step(self, dt: float) -> list[Contact]:
         """Advance the physics by ``dt`` seconds; return the contacts that began."""
         s = self.state()
-        vx, vy, yaw_rate, fx, fy = tyre_update(s.heading, s.vx, s.vy, self.steer, self.throttle, self.spec_arrays, dt)
-        record = np.zeros((len(self._is_vehicle), 5))  # the static body's record is ignored
-        record[self._is_vehicle] = np.stack([vx, vy, yaw_rate, fx, fy], axis=1)[self._native_order]
-        self._write.set_float_buf(record.ravel())
+        out = self._tyre_out
+        (out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]) = tyre_update(
+            *self._cos_sin, s.speed, s.vx, s.vy, self.steer, self.throttle, self.spec_arrays, dt
+        )
+        self._commands[self._rows] = out
         set_space_bodies(self.space, _WRITE, self._write)
         self._contacts = []
         self.space.step(dt)
