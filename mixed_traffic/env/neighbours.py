@@ -46,12 +46,62 @@ def lane_end_obstacles(road: Road) -> np.ndarray:
 
 
 def find_neighbours(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:
-    """Nearest vehicle ahead and behind each vehicle in every lane.
+    """Nearest vehicle ahead and behind each vehicle in every lane, in O(n log n).
 
     ``x, y, length, width``: (n,) arrays. Ties in x are broken by index, so every pair
-    is ordered one way. ``obstacles``: (m, 4) rows of x, y, length, width (such as
+    is ordered one way; of several at the same x behind a vehicle, the nearest is the one
+    of lowest index. ``obstacles``: (m, 4) rows of x, y, length, width (such as
     :func:`lane_end_obstacles`); they are found as neighbours, with indices n..n+m-1
     (their speed is 0), but have no row of their own.
+
+    How: one sort by x gives every vehicle its rank; each lane's occupants, listed by
+    (lane, rank), form one sorted array of keys ``lane * N + rank``. A vehicle's leader in
+    a lane is the occupant just after its own key there, its follower the one just before
+    (:func:`find_neighbours_all_pairs` is the brute-force reference it is tested against).
+    """
+    n_vehicles = len(x)
+    if obstacles is not None and len(obstacles):
+        x, y, length, width = (np.concatenate([v, obstacles[:, k]]) for k, v in enumerate((x, y, length, width)))
+    n = len(x)
+    order = np.argsort(x, kind="stable")  # (n,) by x, ties by index
+    rank = np.empty(n, dtype=np.intp)
+    rank[order] = np.arange(n)
+    sorted_x = x[order]
+    occupied = occupancy(y, width, road)  # (n, lanes)
+    # Occupants by (lane, rank), then a sentinel beyond every key so that lookups stay in bounds.
+    member_lane, member_rank = np.nonzero(occupied[order].T)
+    keys = np.concatenate((member_lane * n + member_rank, [road.n_lanes * n]))  # (members + 1,) ascending
+    member_lane = np.concatenate((member_lane, [-1]))
+    member = np.concatenate((order[member_rank], [-1]))  # vehicle index of each occupant
+    member_rank = np.concatenate((member_rank, [0]))
+
+    lanes = np.arange(road.n_lanes)
+    own_rank = rank[:n_vehicles, None]
+    before = keys.searchsorted(lanes * n + own_rank)  # (n_vehicles, lanes): occupants ranked below
+    front_pos = before + occupied[:n_vehicles]  # a vehicle in the lane skips itself
+    rear_pos = before - 1  # -1: the sentinel, in no lane
+    # Behind, at one x, the lowest index is nearest: the first occupant of that x in the lane.
+    rear_x_first = sorted_x.searchsorted(sorted_x[member_rank[rear_pos]])  # its rank
+    rear_pos = np.where(member_lane[rear_pos] == lanes, keys.searchsorted(lanes * n + rear_x_first), -1)
+
+    own_x, own_length = x[:n_vehicles, None], length[:n_vehicles, None]
+
+    def neighbour(pos):
+        found = member_lane[pos] == lanes
+        j = np.where(found, member[pos], -1)
+        gap = np.abs(x[j] - own_x) - (own_length + length[j]) / 2
+        return j, np.where(found, gap, np.inf)
+
+    front, front_gap = neighbour(front_pos)
+    rear, rear_gap = neighbour(rear_pos)
+    return Neighbours(front, front_gap, rear, rear_gap, road.lane_of(y[:n_vehicles]))
+
+
+def find_neighbours_all_pairs(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:
+    """The same as :func:`find_neighbours` by comparing every pair, in O(n^2): the reference for tests.
+
+    It takes the nearest by the rounded ``|dx|``, so two vehicles whose x differ by less than
+    that rounding tie here (the lower index wins) where the sorted query orders them by x.
     """
     n_vehicles = len(x)
     if obstacles is not None and len(obstacles):
