@@ -53,23 +53,25 @@ def observed_lanes(ego_lane: int, n_lanes: int) -> tuple[int, int | None]:
 
 
 def ego_observation(state, nb: Neighbours, road: Road, sensing_range: float, steer: float, throttle: float):
-    obs = np.empty(EGO_OBS_SIZE, dtype=np.float64)
+    # Plain floats: twelve numbers cost less one by one in Python than as numpy calls.
     speed = state.speed
+    ego_speed = float(speed[EGO])
     right, left = observed_lanes(int(nb.lane[EGO]), road.n_lanes)
-    for slot, lane in ((0, right), (1, left)):
-        for offset, who, gaps, sign in ((0, nb.front, nb.front_gap, 1.0), (4, nb.rear, nb.rear_gap, -1.0)):
-            j = -1 if lane is None else who[EGO, lane]
-            if j < 0 or gaps[EGO, lane] > sensing_range:
+    obs = [0.0] * EGO_OBS_SIZE
+    ahead_behind = ((0, nb.front[EGO], nb.front_gap[EGO], 1.0), (4, nb.rear[EGO], nb.rear_gap[EGO], -1.0))
+    for offset, who, gaps, sign in ahead_behind:
+        for slot, lane in ((0, right), (1, left)):
+            j = -1 if lane is None else int(who[lane])
+            if j < 0 or gaps[lane] > sensing_range:
                 obs[offset + 2 * slot] = sign
-                obs[offset + 2 * slot + 1] = 0.0
             else:
-                obs[offset + 2 * slot] = sign * gaps[EGO, lane] / sensing_range
-                obs[offset + 2 * slot + 1] = (speed[j] - speed[EGO]) / REL_SPEED_SCALE
-    obs[8] = 2.0 * state.y[EGO] / road.width - 1.0
-    obs[9] = 2.0 * speed[EGO] / SPEED_SCALE - 1.0
+                obs[offset + 2 * slot] = sign * float(gaps[lane]) / sensing_range
+                obs[offset + 2 * slot + 1] = (float(speed[j]) - ego_speed) / REL_SPEED_SCALE
+    obs[8] = 2.0 * float(state.y[EGO]) / road.width - 1.0
+    obs[9] = 2.0 * ego_speed / SPEED_SCALE - 1.0
     obs[10] = steer
     obs[11] = throttle
-    return clip(obs, -1.0, 1.0).astype(np.float32)
+    return np.array([min(max(v, -1.0), 1.0) for v in obs], dtype=np.float32)
 
 
 def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray, np.ndarray]:
@@ -84,37 +86,54 @@ def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray,
     return low, high
 
 
+# The five neighbours an MV sees, in MVObs order: (lane step, behind?, gap column, speed column).
+_SLOTS = ((0, False, MVObs.LEADER_GAP, MVObs.LEADER_SPEED),) + tuple(
+    slot
+    for step, _, rear_gap, rear_speed, front_gap, front_speed in SIDES.values()
+    for slot in ((step, True, rear_gap, rear_speed), (step, False, front_gap, front_speed))
+)
+_SLOT_STEP = np.array([s[0] for s in _SLOTS])
+_SLOT_BEHIND = np.array([s[1] for s in _SLOTS])
+_SLOT_GAP = [int(s[2]) for s in _SLOTS]
+_SLOT_SPEED = [int(s[3]) for s in _SLOTS]
+_SLOT_EXISTS = [int(exists) for _, exists, *_ in SIDES.values()]  # each side's rear slot: 1, 3
+
+
 def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, best_speed: np.ndarray, bounds):
-    """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs)."""
+    """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs).
+
+    The five neighbours of every MV are gathered at once, as (n_mv, 5) arrays in the
+    order of ``_SLOTS``: a few numpy calls whatever the traffic.
+    """
     n = len(state.x)
-    mvs = np.arange(1, n)
     speed = state.speed
-    lane = nb.lane[mvs]
-    obs = np.zeros((n - 1, MV_OBS_SIZE), dtype=np.float64)
-    obs[:, MVObs.SPEED] = speed[mvs]
+    lane = nb.lane[1:]
+    n_lanes = road.n_lanes
+    obs = np.empty((n - 1, MV_OBS_SIZE), dtype=np.float64)
+    obs[:, MVObs.SPEED] = speed[1:n]
     obs[:, MVObs.BEST_SPEED] = best_speed
     obs[:, MVObs.LANE] = lane
-    obs[:, MVObs.LANE_OFFSET] = state.y[mvs] - road.lane_center(lane)
+    obs[:, MVObs.LANE_OFFSET] = state.y[1:n] - road.lane_center(lane)
 
-    def seen(who, gaps, lanes):
-        """Gap and speed of a neighbour in ``lanes``; nobody: (sensing range, best speed)."""
-        j = who[mvs, lanes]
-        g = gaps[mvs, lanes]
-        present = (j >= 0) & (g < sensing_range)
-        return np.where(present, g, sensing_range), np.where(present, speed[np.maximum(j, 0)], best_speed)
-
-    obs[:, MVObs.LEADER_GAP], obs[:, MVObs.LEADER_SPEED] = seen(nb.front, nb.front_gap, lane)
-    for step, exists, rear_gap, rear_speed, front_gap, front_speed in SIDES.values():
-        side = lane + step
-        valid = (side >= 0) & (side < road.n_lanes)
-        side = clip(side, 0, road.n_lanes - 1)
-        if road.lane_ends:  # a lane seen to end within sensing range is no lane to change to
-            lane_end = np.array([road.lane_end(k) for k in range(road.n_lanes)])
-            valid &= lane_end[side] - state.x[mvs] > sensing_range
-        rg, rs = seen(nb.rear, nb.rear_gap, side)
-        fg, fs = seen(nb.front, nb.front_gap, side)
-        obs[:, exists] = valid
-        for column, values in ((rear_gap, rg), (rear_speed, rs), (front_gap, fg), (front_speed, fs)):
-            obs[:, column] = np.where(valid, values, 0.0)
+    side = lane[:, None] + _SLOT_STEP  # (n_mv, 5)
+    valid = (side >= 0) & (side < n_lanes)
+    side = clip(side, 0, n_lanes - 1)
+    if road.lane_ends:  # a lane seen to end within sensing range is no lane to change to
+        lane_end = np.array([road.lane_end(k) for k in range(n_lanes)])
+        valid &= lane_end[side] - state.x[1:n, None] > sensing_range
+        valid[:, 0] = True  # the own lane's leader is seen whatever lies ahead
+    # Neighbours and gaps of all lanes side by side: ahead in columns 0..L-1, behind in L..2L-1.
+    column = side + n_lanes * _SLOT_BEHIND
+    who = np.concatenate((nb.front[1:], nb.rear[1:]), axis=1)
+    gaps = np.concatenate((nb.front_gap[1:], nb.rear_gap[1:]), axis=1)
+    rows = np.arange(n - 1)[:, None]
+    j = who[rows, column]
+    g = gaps[rows, column]
+    present = (j >= 0) & (g < sensing_range)  # nobody: (sensing range, best speed)
+    seen_gap = np.where(present, g, sensing_range)
+    seen_speed = np.where(present, speed[np.maximum(j, 0)], best_speed[:, None])
+    obs[:, _SLOT_GAP] = np.where(valid, seen_gap, 0.0)  # a side lane that is not there reads as zeros
+    obs[:, _SLOT_SPEED] = np.where(valid, seen_speed, 0.0)
+    obs[:, _SLOT_EXISTS] = valid[:, 1::2]
     low, high = bounds  # from mv_observation_bounds(road, sensing_range)
     return clip(obs, low, high).astype(np.float32)

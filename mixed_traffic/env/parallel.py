@@ -33,7 +33,6 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -119,6 +118,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         for mv in s.mvs:
             self._set_driver(mv.name, mv.driver)
         self._obstacles = lane_end_obstacles(s.road)
+        self._obstacle_speed = np.zeros(len(self._obstacles))  # [m/s] lane ends stand still
         self._inflow = InflowQueue(schedule(s, self.np_random))
         self.agents = list(self._names)
         self.decisions = 0
@@ -209,17 +209,18 @@ class MixedTrafficParallelEnv(ParallelEnv):
         nb = find_neighbours(state.x, state.y, state.length, state.width, road, self._obstacles)
         seen = state  # what drivers see: the ends of lanes too, as standing obstacles after the vehicles
         if len(self._obstacles):
-            seen = dataclasses.replace(state, speed=np.concatenate([state.speed, np.zeros(len(self._obstacles))]))
+            seen = state._replace(speed=np.concatenate((state.speed, self._obstacle_speed)))
         names = self._names
         hit_by = [[] for _ in names]
-        off_road = np.zeros(len(names), dtype=bool)
+        off_road = [False] * len(names)
         for c in contacts:
             if c.off_road:
                 off_road[c.a] = True
             else:
                 hit_by[c.a].append(names[c.b])
                 hit_by[c.b].append(names[c.a])
-        self._crashed |= off_road | np.array([bool(h) for h in hit_by])
+        if contacts:
+            self._crashed |= np.array(off_road) | np.array([bool(h) for h in hit_by])
 
         observations = {
             EGO: observe.ego_observation(
@@ -227,52 +228,54 @@ class MixedTrafficParallelEnv(ParallelEnv):
             )
         }
         mv_obs = observe.mv_observations(seen, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds)
-        for i, name in enumerate(names[1:]):
-            observations[name] = mv_obs[i]
+        observations.update(zip(names[1:], mv_obs, strict=True))
 
         # The ego's reward, from its lane's leader.
-        lane = int(nb.lane[0])
+        speed = state.speed.tolist()
+        lanes = nb.lane.tolist()
+        lane = lanes[0]
         front = int(nb.front[0, lane])
         front_gap = float(nb.front_gap[0, lane]) if front >= 0 else math.inf
-        rel_speed = float(seen.speed[front] - state.speed[0]) if front >= 0 else 0.0
+        rel_speed = float(seen.speed[front]) - speed[0] if front >= 0 else 0.0
         if front_gap > s.ego_sensing_range:
             front_gap, rel_speed = math.inf, 0.0
-        lane_offset = float(state.y[0] - road.lane_center(lane))
+        ego_x, ego_y = float(state.x[0]), float(state.y[0])
+        lane_offset = ego_y - (lane + 0.5) * road.lane_width  # road.lane_center
         collision = bool(hit_by[0])
-        parts = reward_parts(
-            collision or bool(off_road[0]), float(state.speed[0]), lane_offset, front_gap, rel_speed, s.reward
-        )
-        rewards = {name: 0.0 for name in names}
+        parts = reward_parts(collision or off_road[0], speed[0], lane_offset, front_gap, rel_speed, s.reward)
+        rewards = dict.fromkeys(names, 0.0)
         rewards[EGO] = total_reward(parts, s.reward)
 
         mv_infos = {}
+        sensing_range = s.mv_sensing_range
+        decisions = [LATERAL_NAMES[k] for k in lateral.tolist()]
+        policies = self.mv_policies
         for i, name in enumerate(names[1:], start=1):
-            policy = self.mv_policies[name]
-            driver = self._drivers[i]
             obs = mv_obs[i - 1]
             mv_infos[name] = {
                 "collision": bool(hit_by[i]),
                 "collided_with": hit_by[i],
-                "off_road": bool(off_road[i]),
-                "blocked": is_blocked(obs, s.mv_sensing_range),
-                "e_ck": side_advantages(obs, driver, s.mv_sensing_range),
-                "decision": LATERAL_NAMES[lateral[i]],
-                "changing_to": getattr(policy, "target_lane", None),
-                "speed": float(state.speed[i]),
-                "lane": int(nb.lane[i]),
+                "off_road": off_road[i],
+                "blocked": is_blocked(obs, sensing_range),
+                "e_ck": side_advantages(obs, self._drivers[i], sensing_range),
+                "decision": decisions[i],
+                "changing_to": getattr(policies[name], "target_lane", None),
+                "speed": speed[i],
+                "lane": lanes[i],
             }
         mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
+        time = self.decisions * s.decision_period
         infos = {
             EGO: {
                 "collision": collision,
                 "collided_with": hit_by[0],
-                "off_road": bool(off_road[0]),
-                "reached_end": bool(state.x[0] >= road.length),
-                "speed": float(state.speed[0]),
-                "progress": float(state.x[0] / road.length),
-                "x": float(state.x[0]),
+                "off_road": off_road[0],
+                "reached_end": ego_x >= road.length,
+                "speed": speed[0],
+                "progress": ego_x / road.length,
+                "x": ego_x,
                 "lane": lane,
-                "time": self.decisions * s.decision_period,
+                "time": time,
                 "reward_parts": parts,
                 "mv_collisions": mv_collisions,
                 "mvs": mv_infos,
@@ -281,8 +284,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         infos.update(mv_infos)
         self._last = (state, infos)
         self._snapshot = TrafficSnapshot(
-            tuple(names), road, state.x, state.y, state.speed, state.vy, state.length, state.width, mv_obs,
-            self.decisions * s.decision_period,
+            tuple(names), road, state.x, state.y, state.speed, state.vy, state.length, state.width, mv_obs, time
         )
         return observations, rewards, infos
 
