@@ -1,20 +1,21 @@
 """Reproducing the paper's results: SafeRL and ConvRL trained side by side over seeds.
 
-``reproduce(out)`` trains every (agent, seed) in ``out/AGENT/seed-S/`` (in parallel
-processes, one torch thread each), resuming runs that were interrupted and skipping
-finished ones, then writes ``table4.json``, ``table4.md`` and the two figures.
+``reproduce(out)`` trains every (agent, seed) in ``out/AGENT/seed-S/`` in parallel, one
+torch thread each, through the benchmark's job runner (local processes, or Ray with
+``ray_address``), resuming runs that were interrupted and skipping finished ones, then
+writes ``table4.json``, ``table4.md`` and the two figures.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from mixed_traffic.benchmark.jobs import run_jobs
 from mixed_traffic.training import read_jsonl, train, write_json
 
 AGENTS = ("safe-ddqn", "ddqn")
@@ -65,24 +66,33 @@ def run_folder(out: Path, agent: str, seed: int) -> Path:
     return out / agent / f"seed-{seed}"
 
 
-def reproduce(out: str | os.PathLike, plan: Plan = Plan(), workers: int | None = None, progress: bool = False) -> dict:
-    """Train both agents on every seed; return the table (also written to ``out``)."""
+def reproduce(
+    out: str | os.PathLike,
+    plan: Plan = Plan(),
+    workers: int | None = None,
+    progress: bool = False,
+    ray_address: str | bool | None = None,
+) -> dict:
+    """Train both agents on every seed; return the table (also written to ``out``).
+
+    On a Ray cluster (``ray_address``) the run folders must be on storage every node shares.
+    """
     out = Path(out)
     jobs = [(agent, seed) for seed in plan.seeds for agent in AGENTS]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    summaries = {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_train_one, str(run_folder(out, a, s)), a, s, plan): (a, s) for a, s in jobs}
-        bar = _ProgressBar(out, jobs, plan.epochs) if progress else None
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, timeout=2.0, return_when=FIRST_COMPLETED)
-            for future in done:
-                summaries[futures[future]] = future.result()
-            if bar is not None:
-                bar.refresh()
+    bar = _ProgressBar(out, jobs, plan.epochs) if progress else None
+    try:
+        results = run_jobs(
+            _train_one,
+            [(str(run_folder(out, a, s).resolve()), a, s, plan) for a, s in jobs],
+            workers=workers or os.cpu_count() or 1,
+            ray_address=ray_address,
+            poll_seconds=2.0,
+            on_poll=bar.refresh if bar is not None else lambda: None,
+        )
+    finally:
         if bar is not None:
             bar.close()
+    summaries = dict(zip(jobs, results, strict=True))
     table = table_iv(summaries, plan)
     write_json(out / "table4.json", table)
     (out / "table4.md").write_text(table_markdown(table))

@@ -1,4 +1,5 @@
 import json
+import os
 
 import pytest
 
@@ -177,3 +178,18 @@ def test_reproduce_writes_the_table_and_both_figures(tmp_path, short):
     # plot again from the run folders
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "fig6_eval_return.png").stat().st_size > 1000
+
+
+@pytest.mark.skipif(
+    os.environ.get("MIXED_TRAFFIC_TEST_RAY") != "1",
+    reason="starting Ray takes a minute: set MIXED_TRAFFIC_TEST_RAY=1 (and pip install 'mixed-traffic[ray]')",
+)
+def test_reproduce_on_ray_trains_the_same_runs_as_local_processes(tmp_path, short):
+    pytest.importorskip("ray")
+    plan = Plan(epochs=2, seeds=(0,), scenario=short, eval_every=1, eval_episodes=1, epsilon_decay_epochs=2)
+    reproduce(tmp_path / "local", plan, workers=2)
+    reproduce(tmp_path / "ray", plan, ray_address=True)
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in ("seconds", "wall_time")} for r in rs]  # noqa: E731
+    for agent in ("safe-ddqn", "ddqn"):
+        local, ray = (read_jsonl(tmp_path / where / agent / "seed-0" / "epochs.jsonl") for where in ("local", "ray"))
+        assert strip(local) == strip(ray)

@@ -54,7 +54,12 @@ def cmd_reproduce(args) -> int:
         plan = Plan(**{**plan.__dict__, **overrides})
         if "epochs" in overrides and not args.quick:  # keep the paper's schedule in proportion: 1000 of 1500
             plan = Plan(**{**plan.__dict__, "epsilon_decay_epochs": max(1, round(plan.epochs * 2 / 3))})
-    table = reproduce(args.out, plan, workers=args.workers, progress=not args.no_progress)
+    from mixed_traffic.benchmark.jobs import RayUnavailable
+
+    try:
+        table = reproduce(args.out, plan, workers=args.workers, progress=not args.no_progress, ray_address=args.ray)
+    except RayUnavailable as error:
+        raise CommandError(str(error)) from None
     print(table_markdown(table))
     print(f"figures: {args.out}/fig5_training_return.png, {args.out}/fig6_eval_return.png")
     return 0
@@ -95,6 +100,13 @@ def register(commands) -> None:
     reproduce.add_argument("--seeds", type=int, nargs="+", help="seeds (default: 0 1 2, --quick: 0)")
     reproduce.add_argument("--quick", action="store_true", help="a short version that finishes in a few minutes")
     reproduce.add_argument("--workers", type=int, help="parallel training processes (default: the CPU count)")
+    reproduce.add_argument(
+        "--ray",
+        nargs="?",
+        const=True,
+        metavar="ADDRESS",
+        help='train on Ray (pip install "mixed-traffic[ray]"): a local Ray, or the cluster at ADDRESS',
+    )
     reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
     reproduce.set_defaults(func=cmd_reproduce)
 
