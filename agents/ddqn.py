@@ -33,7 +33,7 @@ class DDQNConfig:
     epsilon_start: float = 1.0  # (paper)
     epsilon_end: float = 0.05  # (paper)
     epsilon_decay_epochs: int = 1000  # linear over the first 1000 epochs, then constant (paper)
-    target_update_steps: int = 500  # N: copy the online net to the target every N updates (paper: not given)
+    target_update_steps: int = 2000  # N: copy the online net to the target every N updates (paper: not given)
     buffer_size: int = 100_000  # transitions kept (paper: not given)
     learning_starts: int = 256  # transitions collected before the first update
     reward_scale: float = 0.01  # rewards are multiplied by this for learning (-2000 -> -20)
@@ -42,18 +42,21 @@ class DDQNConfig:
 class ReplayBuffer:
     """A ring buffer of transitions, one row each in a preallocated CPU tensor.
 
-    A row is ``obs | next_obs | action | reward | terminal``: sampling a mini-batch is one
-    ``index_select`` instead of one per field. The fields are column views of the rows.
+    A row is ``obs | next_obs | action | reward | terminal | next_allowed``: sampling a
+    mini-batch is one ``index_select`` instead of one per field. The fields are column views
+    of the rows. ``next_allowed`` (1 or 0 per action) marks the actions that can be taken in
+    ``next_obs``: all of them unless :meth:`allow` says otherwise.
     """
 
-    FIELDS = ("obs", "next_obs", "action", "reward", "terminal")
+    FIELDS = ("obs", "next_obs", "action", "reward", "terminal", "next_allowed")
 
     def __init__(self, capacity: int, obs_size: int = EGO_OBS_SIZE):
         self.capacity, self.obs_size = capacity, obs_size
         k = obs_size
-        self.rows = torch.zeros((capacity, 2 * k + 3), dtype=torch.float32)
+        self.rows = torch.zeros((capacity, 2 * k + 3 + N_ACTIONS), dtype=torch.float32)
         self.obs, self.next_obs = self.rows[:, :k], self.rows[:, k : 2 * k]
         self.action, self.reward, self.terminal = self.rows[:, 2 * k], self.rows[:, 2 * k + 1], self.rows[:, 2 * k + 2]
+        self.next_allowed = self.rows[:, 2 * k + 3 :]
         self._rows = self.rows.numpy()  # a numpy view: cheap element writes
         self.size = 0
         self.cursor = 0
@@ -62,20 +65,26 @@ class ReplayBuffer:
         row, k = self._rows[self.cursor], self.obs_size
         row[:k], row[k : 2 * k] = obs, next_obs
         row[2 * k], row[2 * k + 1], row[2 * k + 2] = action, reward, float(terminal)
+        row[2 * k + 3 :] = 1.0
         self.cursor = (self.cursor + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def allow(self, row: int, allowed: np.ndarray) -> None:
+        """Mark which actions can be taken in row ``row``'s next state."""
+        self._rows[row, 2 * self.obs_size + 3 :] = allowed
+
     def sample(self, index: torch.Tensor, device: torch.device | None = None) -> tuple[torch.Tensor, ...]:
-        """(obs, next_obs, action (int64), reward, terminal) of the rows ``index``."""
+        """(obs, next_obs, action (int64), reward, terminal, next_allowed (bool)) of the rows ``index``."""
         batch, k = self.rows.index_select(0, index), self.obs_size
         if device is not None:
             batch = batch.to(device)
-        return batch[:, :k], batch[:, k : 2 * k], batch[:, 2 * k].long(), batch[:, 2 * k + 1], batch[:, 2 * k + 2]
+        fields = batch[:, :k], batch[:, k : 2 * k], batch[:, 2 * k].long(), batch[:, 2 * k + 1], batch[:, 2 * k + 2]
+        return (*fields, batch[:, 2 * k + 3 :] > 0.5)
 
     def state_dict(self) -> dict:
         n = self.size
         state = {"size": n, "cursor": self.cursor, **{k: getattr(self, k)[:n].clone() for k in self.FIELDS}}
-        state["action"] = state["action"].long()
+        state["action"], state["next_allowed"] = state["action"].long(), state["next_allowed"].bool()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -150,10 +159,18 @@ def flatten_parameters(module: nn.Module) -> torch.Tensor:
     return flat
 
 
-def double_dqn_targets(online: nn.Module, target: nn.Module, reward, next_obs, terminal, gamma: float):
-    """y = r + gamma * Q_target(s', argmax_a Q_online(s', a)), and y = r where terminal."""
+def double_dqn_targets(
+    online: nn.Module, target: nn.Module, reward, next_obs, terminal, gamma: float, allowed: torch.Tensor | None = None
+):
+    """y = r + gamma * Q_target(s', argmax_a Q_online(s', a)), and y = r where terminal.
+
+    With ``allowed`` ((batch, 9) bool), the argmax runs over the allowed actions of each s' only.
+    """
     with torch.no_grad():
-        best = online(next_obs).argmax(dim=1, keepdim=True)
+        q_next = online(next_obs)
+        if allowed is not None:
+            q_next = q_next.masked_fill(~allowed, -torch.inf)
+        best = q_next.argmax(dim=1, keepdim=True)
         value = target(next_obs).gather(1, best).squeeze(1)
         return reward + gamma * (1.0 - terminal) * value
 
@@ -162,6 +179,7 @@ class DDQN(Learner):
     """ConvRL: Double DQN with epsilon-greedy exploration (SPEC §4)."""
 
     name = "ddqn"
+    masked_targets = False  # bootstrap over every action in s' (SafeDDQN: only those that can be taken)
 
     def __init__(self, scenario: Scenario, seed: int = 0, device: str = "cpu", **config):
         super().__init__(scenario, seed)
@@ -211,8 +229,9 @@ class DDQN(Learner):
         if b.size < max(c.learning_starts, c.batch_size):
             return {}
         index = torch.randint(0, b.size, (c.batch_size,), generator=self.sampler)
-        obs, next_obs, action, reward, terminal = b.sample(index, self.device)
-        y = double_dqn_targets(self.online, self.target, reward, next_obs, terminal, c.gamma)
+        obs, next_obs, action, reward, terminal, allowed = b.sample(index, self.device)
+        allowed = allowed if self.masked_targets else None
+        y = double_dqn_targets(self.online, self.target, reward, next_obs, terminal, c.gamma, allowed)
         with torch.no_grad():
             loss = self.online.huber_backward(obs, action, y)
             self.optimizer.step()
@@ -250,22 +269,44 @@ class SafeDDQN(DDQN):
     """SafeRL: DDQN behind the safety supervisor (SPEC §3, Alg. 1 lines 6-17).
 
     ``supervisor`` options (``t_pred``, ``d_s``, ...) override the scenario's.
+
+    ``safe_targets`` (the default; a refinement of the paper's target, which
+    ``safe_targets=False`` restores): the target's argmax over s' runs over the actions
+    that can reach the env there, the 9 proposals after the supervisor's replacements. The
+    supervised policy never takes the others, so their values, learnt only from the
+    unsafe experience and slowly, do not belong in the value of s'. With the plain argmax
+    those values leak into every target: on paper-two-lane the Q-values grew past what the
+    rewards allow (r_v max / (1 - gamma)) within 100 epochs and the greedy policy stalled.
     """
 
     name = "safe-ddqn"
 
     def __init__(
-        self, scenario: Scenario, seed: int = 0, device: str = "cpu", supervisor: dict | None = None, **config
+        self,
+        scenario: Scenario,
+        seed: int = 0,
+        device: str = "cpu",
+        supervisor: dict | None = None,
+        safe_targets: bool = True,
+        **config,
     ):
         super().__init__(scenario, seed, device, **config)
         self.supervisor = SafetySupervisor.from_scenario(scenario, **(supervisor or {}))
+        self.masked_targets = safe_targets
         self.collision_reward = -scenario.reward.w_s  # r_col: what an unsafe action is taught it would cost
         self.interventions = 0
         self.last_verdict = None
+        self._last_row = None  # the buffer row of the last transition, whose s' is the state to act in next
 
     def begin_epoch(self, epoch: int) -> None:
         super().begin_epoch(epoch)
         self.interventions = 0
+        self._last_row = None
+
+    def observe(self, transition: Transition) -> None:
+        row = self.buffer.cursor
+        super().observe(transition)
+        self._last_row = None if transition.terminated else row
 
     def epoch_stats(self) -> dict:
         return {**super().epoch_stats(), "interventions": self.interventions}
@@ -274,8 +315,12 @@ class SafeDDQN(DDQN):
         proposed = super().act(observation, explore=explore)
         if snapshot is None:
             raise ValueError("safe-ddqn needs the env's snapshot() to supervise its actions")
-        verdict = self.supervisor.check(proposed, snapshot)
+        judgement = self.supervisor.judge(snapshot)
+        verdict = self.supervisor.check(proposed, snapshot, judgement)
         self.last_verdict = verdict
+        if explore and self.masked_targets and self._last_row is not None:  # this state is the last one's s'
+            self.buffer.allow(self._last_row, self.supervisor.reachable(snapshot, judgement))
+        self._last_row = None
         if verdict.unsafe:
             self.interventions += 1
             # The unsafe experience, as if it had ended in a collision; but only where the

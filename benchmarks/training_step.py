@@ -36,7 +36,10 @@ def measure(decisions: int, seed: int = 0) -> dict[str, float]:
         t0 = time.perf_counter()
         proposed = super(SafeDDQN, learner).act(observation, explore=True)
         t1 = time.perf_counter()
-        verdict = learner.supervisor.check(proposed, env.snapshot())
+        snapshot = env.snapshot()
+        judgement = learner.supervisor.judge(snapshot)  # what SafeDDQN.act does: judge once, then
+        verdict = learner.supervisor.check(proposed, snapshot, judgement)  # the verdict and
+        learner.supervisor.reachable(snapshot, judgement)  # the actions the next target may use
         t2 = time.perf_counter()
         next_observation, reward, terminated, truncated, _ = env.step(verdict.replacement)
         t3 = time.perf_counter()

@@ -203,17 +203,31 @@ class SafetySupervisor:
         action = int(action)
         if not j.unsafe[action]:
             return Verdict(action, False, action, None, None)
-        lateral, longitudinal = split(action)
-        if j.off_road[action] or lateral != KEEP:
-            candidate = action_index(KEEP, longitudinal)
-        elif longitudinal == ACCELERATE:
-            candidate = action_index(lateral, BRAKE)
-        else:
-            candidate = SAFE_FALLBACK
-        if j.unsafe[candidate]:
-            candidate = SAFE_FALLBACK
+        candidate = replacement(j, action)
         reason, mv = j.why(action)
         return Verdict(action, True, candidate, reason, mv, bool(j.unsafe[candidate]))
+
+    def reachable(self, snapshot: TrafficSnapshot, judgement: Judgement | None = None) -> np.ndarray:
+        """(9,) bool: the actions that can reach the env in ``snapshot``, i.e. what the 9
+        proposals become (a safe one itself, an unsafe one its replacement)."""
+        j = self.judge(snapshot) if judgement is None else judgement
+        mask = np.zeros(N_ACTIONS, dtype=bool)
+        mask[[a if not j.unsafe[a] else replacement(j, a) for a in range(N_ACTIONS)]] = True
+        return mask
+
+
+def replacement(j: Judgement, action: int) -> int:
+    """What an unsafe ``action`` becomes (SPEC §3): a lane change or an off-road action
+    keeps the lane, an acceleration brakes, anything else, or a replacement that is still
+    unsafe, keeps the lane and brakes."""
+    lateral, longitudinal = split(action)
+    if j.off_road[action] or lateral != KEEP:
+        candidate = action_index(KEEP, longitudinal)
+    elif longitudinal == ACCELERATE:
+        candidate = action_index(lateral, BRAKE)
+    else:
+        candidate = SAFE_FALLBACK
+    return SAFE_FALLBACK if j.unsafe[candidate] else candidate
 
 
 def _lane_band(y: np.ndarray, width, road) -> tuple[np.ndarray, np.ndarray]:

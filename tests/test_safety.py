@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 import mixed_traffic
@@ -73,6 +74,16 @@ def test_off_road_is_caught(write_scenario):
     assert verdict.unsafe and verdict.reason == "off-road"
     assert verdict.replacement == action_index(KEEP, ACCELERATE)
     assert not supervisor.check(action_index(RIGHT, ACCELERATE), snapshot).unsafe
+
+
+def test_reachable_actions_are_the_proposals_after_replacement(write_scenario):
+    supervisor, snapshot = situation(write_scenario, ego_lane=1)  # alone, in the left lane
+    reachable = supervisor.reachable(snapshot)
+    # leaving the road to the left becomes keeping the lane: the left actions never reach the env
+    assert reachable.tolist() == [True] * 6 + [False] * 3
+    env = mixed_traffic.parallel_env("paper-two-lane")  # at the start every action is unsafe
+    env.reset(seed=0)
+    assert np.flatnonzero(supervisor.reachable(env.snapshot())).tolist() == [action_index(KEEP, BRAKE)]
 
 
 def test_braking_margin_catches_a_fast_approach_the_horizon_alone_misses(write_scenario):

@@ -32,6 +32,19 @@ def test_double_dqn_target_matches_a_hand_computed_batch():
     assert got[1] != pytest.approx(-1.0 + 0.9 * 6.0)
 
 
+def test_masked_targets_bootstrap_over_the_allowed_actions_only():
+    online = linear([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]], [0.0, 0.0, 0.0])
+    target = linear([[2.0, 0.0], [0.0, -1.0], [1.0, 1.0]], [0.0, 0.0, 1.0])
+    next_obs = torch.tensor([[3.0, 1.0], [1.0, 4.0]])
+    reward, terminal = torch.tensor([1.0, -1.0]), torch.tensor([0.0, 0.0])
+    allowed = torch.tensor([[False, True, True], [True, False, True]])
+    # online Q(s') among the allowed: row 0 [-, 1, 2] -> a*=2; row 1 [1, -, 2.5] -> a*=2
+    # target Q(s', 2): 3 + 1 + 1 = 5; 1 + 4 + 1 = 6
+    expected = torch.tensor([1.0 + 0.9 * 5.0, -1.0 + 0.9 * 6.0])
+    got = double_dqn_targets(online, target, reward, next_obs, terminal, gamma=0.9, allowed=allowed)
+    assert torch.allclose(got, expected)
+
+
 def test_the_hand_written_gradient_is_autograds():
     torch.manual_seed(0)
     net, reference = QNetwork(64), QNetwork(64)
@@ -147,6 +160,29 @@ def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience(writ
     assert learner.buffer.size == 1
     with pytest.raises(ValueError, match="snapshot"):
         learner.act(observation)
+
+
+def test_safe_ddqn_marks_what_can_be_taken_in_each_next_state(write_scenario):
+    alone = write_scenario(
+        'schema = 1\nname = "alone"\n[road]\nlength = 300.0\nlanes = 2\nlane_width = 3.5\n'
+        "[ego]\nlane = 1\nx = 20.0\nspeed = 10.0\n"
+    )
+    env = mixed_traffic.ego_env(alone)
+    observation, _ = env.reset(seed=0)
+    learner = SafeDDQN(env.scenario, seed=0)
+    learner.begin_epoch(1000)
+    for _ in range(3):
+        action = learner.act(observation, env.snapshot(), explore=True)
+        next_observation, reward, terminated, _, _ = env.step(action)
+        learner.observe(Transition(observation, action, reward, next_observation, terminated))
+        observation = next_observation
+    executed = learner.buffer.terminal[: learner.buffer.size] == 0
+    marks = learner.buffer.next_allowed[: learner.buffer.size][executed]
+    # in the left lane, leaving the road to the left is never what reaches the env
+    assert marks[:-1].tolist() == [[1.0] * 6 + [0.0] * 3] * (len(marks) - 1)
+    assert marks[-1].tolist() == [1.0] * 9  # the last s' has not been acted in yet
+    plain = SafeDDQN(env.scenario, seed=0, safe_targets=False)
+    assert plain.masked_targets is False
 
 
 def test_safe_ddqn_stores_nothing_where_every_action_is_unsafe():
