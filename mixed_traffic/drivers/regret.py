@@ -26,6 +26,7 @@ import numpy as np
 MIN_SPEED = 0.1  # [m/s] speeds are clamped to this before dividing
 MAX_REGRET = 1e300  # |q| is clipped here so that w * q never becomes inf * 0
 SINH_ARG_MAX = 700.0  # sinh(700) ~ 5e303 is the largest argument that stays finite
+_PLAIN_NUMBERS = {float, int}  # net_advantage takes the math path for these
 
 __all__ = [
     "RegretParams",
@@ -110,7 +111,7 @@ def net_advantage(v_s, v_c, v_f, v_b, d, params: RegretParams = RegretParams()):
     in m to that vehicle; floats or arrays that broadcast. Speeds are clamped to
     ``MIN_SPEED`` before dividing. Returns a float for scalar input, else an array.
     """
-    if all(type(a) in (float, int) for a in (v_s, v_c, v_f, v_b, d)):
+    if {type(v_s), type(v_c), type(v_f), type(v_b), type(d)} <= _PLAIN_NUMBERS:
         return _net_advantage_scalar(v_s, v_c, v_f, v_b, d, params)
     v_s, v_c, v_f, v_b, d = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (v_s, v_c, v_f, v_b, d)))
     # Would the change succeed, as the driver feels it?

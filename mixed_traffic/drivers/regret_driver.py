@@ -8,6 +8,7 @@ acceleration quantiser.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -35,13 +36,28 @@ def lane_change_step(obs: np.ndarray, lane: int, target_lane: int | None) -> tup
     return KEEP, target_lane
 
 
-def is_blocked(obs: np.ndarray, sensing_range: float) -> bool:
-    """A slower leader within sensing range: the driver has a lane-change decision to make."""
-    return bool(obs[MVObs.LEADER_GAP] < sensing_range and obs[MVObs.LEADER_SPEED] < obs[MVObs.BEST_SPEED])
+@functools.lru_cache(maxsize=64)
+def observed_range(sensing_range: float) -> float:
+    """[m] the sensing range as a float32 observation holds it ("nobody there" reads as this gap).
+
+    Observations are float32; comparing a gap read from one with this value gives the
+    same answer for a numpy row and for the row as a list of floats.
+    """
+    return float(np.float32(sensing_range))
 
 
-def side_advantages(obs: np.ndarray, params: RegretParams, sensing_range: float) -> dict[str, float]:
-    """e_ck of changing to each side lane that exists, from an MV observation.
+def is_blocked(obs, sensing_range: float) -> bool:
+    """A slower leader within sensing range: the driver has a lane-change decision to make.
+
+    ``obs``: an MV observation, its numpy row or the row as a list of floats.
+    """
+    return bool(
+        obs[MVObs.LEADER_GAP] < observed_range(sensing_range) and obs[MVObs.LEADER_SPEED] < obs[MVObs.BEST_SPEED]
+    )
+
+
+def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str, float]:
+    """e_ck of changing to each side lane that exists, from an MV observation (a numpy row or a list).
 
     Nobody approaching within ``sensing_range`` means ``t_c = inf`` and ``v_f = v_b``;
     somebody alongside in that lane (a negative gap) gives ``-inf``: keep.
@@ -104,6 +120,7 @@ class RegretDriver:
         return side_advantages(obs, self.params, self.sensing_range)
 
     def act(self, obs: np.ndarray) -> int:
+        obs = np.asarray(obs).tolist()  # plain floats: a list is cheaper to index than a numpy row
         lane = int(round(float(obs[MVObs.LANE])))
         if self.target_lane is None and is_blocked(obs, self.sensing_range):
             advantages = self.lane_change_advantage(obs)
@@ -136,4 +153,4 @@ class RegretDriver:
         return level
 
     def _gap(self, gap: float) -> float | None:
-        return None if gap >= self.sensing_range else max(float(gap), 0.0)
+        return None if gap >= observed_range(self.sensing_range) else max(float(gap), 0.0)

@@ -250,8 +250,9 @@ class MixedTrafficParallelEnv(ParallelEnv):
         sensing_range = s.mv_sensing_range
         decisions = [LATERAL_NAMES[k] for k in lateral.tolist()]
         policies = self.mv_policies
+        rows = mv_obs.tolist()  # plain floats: cheaper to read one by one than numpy rows
         for i, name in enumerate(names[1:], start=1):
-            obs = mv_obs[i - 1]
+            obs = rows[i - 1]
             mv_infos[name] = {
                 "collision": bool(hit_by[i]),
                 "collided_with": hit_by[i],
