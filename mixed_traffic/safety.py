@@ -27,6 +27,7 @@ is as cheap as judging one.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,8 +40,8 @@ from mixed_traffic.scenario import Scenario
 
 CHANGING_SPEED = 0.3  # [m/s] an MV moving sideways faster than this is changing lanes
 SAFE_FALLBACK = action_index(KEEP, BRAKE)  # keep lane and decelerate
-_LATERAL = np.array([split(a)[0] - 1 for a in range(N_ACTIONS)], dtype=float)  # -1, 0, +1 per action
-_LONGITUDINAL = np.array([split(a)[1] - 1 for a in range(N_ACTIONS)], dtype=float)
+_LATERAL_PART = np.array([split(a)[0] for a in range(N_ACTIONS)])  # 0 right, 1 keep, 2 left, per action
+_LONGITUDINAL_PART = np.array([split(a)[1] for a in range(N_ACTIONS)])  # 0 brake, 1 hold, 2 accelerate
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ class Judgement:
         m = int(self.near[np.argmax(self.conflict[action].any(axis=1))])
         if self.mv_lateral_speed[m] != 0.0:
             return "mv-lane-change", self.names[m + 1]
-        return ("ego-lane-change" if _LATERAL[action] != 0.0 else "following"), self.names[m + 1]
+        return ("ego-lane-change" if _LATERAL_PART[action] != 1 else "following"), self.names[m + 1]
 
 
 class SafetySupervisor:
@@ -107,6 +108,11 @@ class SafetySupervisor:
         self.braking_margin = braking_margin
         steps = max(1, int(round(t_pred / dt)))
         self._k = np.arange(1, steps + 1, dtype=float)  # (K,) projected instants
+        self._kdt = self._k * dt  # [s]
+        self._horizon = steps * dt  # [s]
+        parts = np.array([-1.0, 0.0, 1.0])[:, None]  # right / brake, keep / hold, left / accelerate
+        self._dv = parts * acceleration * self._k  # (3, K) [m/s] speed change per longitudinal part
+        self._dy = parts * lateral_speed * self._kdt  # (3, K) [m] lateral shift per lateral part
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides) -> SafetySupervisor:
@@ -144,48 +150,60 @@ class SafetySupervisor:
         return predicted
 
     def judge(self, snapshot: TrafficSnapshot) -> Judgement:
-        """Judge all 9 ego actions in ``snapshot``."""
-        road, k, dt = snapshot.road, self._k, self.dt
-        horizon = k[-1] * dt  # [s]
+        """Judge all 9 ego actions in ``snapshot``.
+
+        An action is a lateral part and a longitudinal part: the ego's lanes over the
+        horizon depend on the first only, its positions and speeds on the second only, so
+        both are projected for the 3 parts each and combined into the 9 actions at the end.
+        """
+        road, dt, a = snapshot.road, self.dt, self.acceleration
+        x, v, y, length, width = snapshot.x, snapshot.speed, snapshot.y, snapshot.length, snapshot.width
+        x0, v0, y0, half = float(x[0]), float(v[0]), float(y[0]), float(width[0]) / 2
         # Only MVs that could come within d_s over the horizon matter.
-        closing = np.abs(snapshot.speed - snapshot.speed[0]) + self.acceleration * horizon  # [m/s] at most
-        reach = self.d_s + snapshot.length.max() + closing * horizon
+        closing = np.abs(v[1:] - v0) + a * self._horizon  # [m/s] at most
+        reach = (self.d_s + float(length.max())) + closing * self._horizon
         if self.braking_margin:
-            reach = reach + closing**2 / (2 * self.acceleration)
-        near = np.flatnonzero(np.abs(snapshot.x[1:] - snapshot.x[0]) < reach[1:])
-        mv_vy = np.zeros(len(snapshot.x) - 1)
-        mv_vy[near] = self.predict_mv_lateral_speeds(snapshot, near)
-        # Ego, per action: (9, K). Speeds never drop below 0.
-        v0, x0, y0, w0 = snapshot.speed[0], snapshot.x[0], snapshot.y[0], snapshot.width[0]
-        v = np.maximum(v0 + (_LONGITUDINAL * self.acceleration)[:, None] * k, 0.0)
-        ego_x = x0 + np.cumsum(v, axis=1) * dt
-        ego_y = y0 + (_LATERAL * self.lateral_speed)[:, None] * (k * dt)
-        half = w0 / 2
+            reach += closing * closing / (2 * a)
+        near = np.flatnonzero(np.abs(x[1:] - x0) < reach)
+        mv_vy = np.zeros(len(x) - 1)
+        # The ego per longitudinal part (brake, hold, accelerate) and per lateral part
+        # (right, keep, left): (3, K). Speeds never drop below 0.
+        ego_v = np.maximum(v0 + self._dv, 0.0)
+        ego_x = x0 + np.cumsum(ego_v, axis=1) * dt
+        ego_y = y0 + self._dy
         off_road = ((ego_y - half < -road.shoulder) | (ego_y + half > road.width + road.shoulder)).any(axis=1)
-        conflict = np.zeros((N_ACTIONS, len(near), len(k)), dtype=bool)
-        if len(near):
-            # MVs at constant speed: (m, K).
-            i = near + 1
-            mv_x = snapshot.x[i, None] + np.maximum(snapshot.speed[i], 0.0)[:, None] * (k * dt)
-            mv_y = snapshot.y[i, None] + mv_vy[near, None] * (k * dt)
-            # Lanes occupied, as ranges [lo, hi) of lane indices: (.., K); sharing one = ranges overlap.
-            ego_lo, ego_hi = _lane_band(ego_y, w0, road)
-            now_lo, now_hi = _lane_band(np.array([y0]), w0, road)
-            mv_lo, mv_hi = _lane_band(mv_y, snapshot.width[i, None], road)
-            overlap = np.minimum(ego_hi[:, None], mv_hi[None]) > np.maximum(ego_lo[:, None], mv_lo[None])
-            # The ego enters a lane it is not in now, and the MV is in that lane.
-            entering = overlap & (
-                (np.minimum(ego_hi[:, None], mv_hi[None]) > now_hi[0])
-                | (np.maximum(ego_lo[:, None], mv_lo[None]) < now_lo[0])
-            )
-            gap = np.abs(mv_x[None] - ego_x[:, None]) - (snapshot.length[0] + snapshot.length[i])[None, :, None] / 2
-            ahead = mv_x[None] > ego_x[:, None]
-            ahead_or_alongside = ahead | (gap < 0.0)
-            threshold = self.d_s
-            if self.braking_margin:  # the ego must still be able to brake to the speed of an MV ahead
-                closing = np.maximum(v[:, None, :] - np.maximum(snapshot.speed[i], 0.0)[None, :, None], 0.0)
-                threshold = self.d_s + np.where(ahead, closing**2 / (2 * self.acceleration), 0.0)
-            conflict = ((overlap & ahead_or_alongside) | entering) & (gap < threshold)
+        off_road = off_road[_LATERAL_PART]
+        if len(near) == 0:
+            conflict = np.zeros((N_ACTIONS, 0, len(self._k)), dtype=bool)
+            return Judgement(off_road.copy(), off_road, conflict, near, mv_vy, snapshot.names)
+        mv_vy[near] = self.predict_mv_lateral_speeds(snapshot, near)
+        # MVs at constant speed: (m, K).
+        i = near + 1
+        mv_v = np.maximum(v[i], 0.0)[:, None]
+        mv_x = x[i, None] + mv_v * self._kdt
+        mv_y = y[i, None] + mv_vy[near, None] * self._kdt
+        # Lanes occupied, as ranges [lo, hi) of lane indices; sharing one = ranges overlap.
+        # Per lateral part: (3, m, K).
+        lane_width, mv_half = road.lane_width, (width[i] / 2)[:, None]
+        ego_lo, ego_hi = np.floor((ego_y - half) / lane_width), np.ceil((ego_y + half) / lane_width)
+        mv_lo, mv_hi = np.floor((mv_y - mv_half) / lane_width), np.ceil((mv_y + mv_half) / lane_width)
+        top, bottom = np.minimum(ego_hi[:, None], mv_hi), np.maximum(ego_lo[:, None], mv_lo)
+        overlap = top > bottom
+        # The ego enters a lane it is not in now, and the MV is in that lane.
+        now_lo, now_hi = math.floor((y0 - half) / lane_width), math.ceil((y0 + half) / lane_width)
+        entering = overlap & ((top > now_hi) | (bottom < now_lo))
+        # Per longitudinal part: (3, m, K).
+        dx = mv_x - ego_x[:, None]
+        gap = np.abs(dx) - ((length[0] + length[i]) / 2)[:, None]
+        ahead = dx > 0.0
+        ahead_or_alongside = ahead | (gap < 0.0)
+        if self.braking_margin:  # the ego must still be able to brake to the speed of an MV ahead
+            closing = np.maximum(ego_v[:, None] - mv_v, 0.0)
+            too_close = gap < self.d_s + np.where(ahead, closing * closing / (2 * a), 0.0)
+        else:
+            too_close = gap < self.d_s
+        lat, lon = _LATERAL_PART, _LONGITUDINAL_PART
+        conflict = ((overlap[lat] & ahead_or_alongside[lon]) | entering[lat]) & too_close[lon]
         unsafe = off_road | conflict.any(axis=(1, 2))
         return Judgement(unsafe, off_road, conflict, near, mv_vy, snapshot.names)
 
@@ -228,8 +246,3 @@ def replacement(j: Judgement, action: int) -> int:
     else:
         candidate = SAFE_FALLBACK
     return SAFE_FALLBACK if j.unsafe[candidate] else candidate
-
-
-def _lane_band(y: np.ndarray, width, road) -> tuple[np.ndarray, np.ndarray]:
-    """The lanes a footprint overlaps, as integer ranges [lo, hi) (as in neighbours.occupancy)."""
-    return np.floor((y - width / 2) / road.lane_width), np.ceil((y + width / 2) / road.lane_width)
