@@ -147,6 +147,7 @@ def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan) -> dict:
             "final_eval_return_mean": float(final.mean()),
             "final_eval_return_per_seed": final.tolist(),
             "wall_seconds_per_seed": [r["wall_seconds"] for r in runs],
+            "cpu_seconds_per_seed": [r.get("cpu_seconds") for r in runs],
         }
     return table
 

@@ -123,6 +123,7 @@ class Run:
             "epochs_done": 0,
             "offsets": {"epochs.jsonl": 0, "evals.jsonl": 0},
             "wall_seconds": 0.0,
+            "cpu_seconds": 0.0,
             "collisions": 0,
             "off_roads": 0,
             "last_eval_return": None,
@@ -211,7 +212,7 @@ class Run:
     def _one_epoch(self, bar) -> None:
         cfg, loop = self.config, self.loop
         epoch = loop["epochs_done"]
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.process_time()
         self.learner.begin_epoch(epoch)
         seed = train_seed(cfg.seed, epoch)
         record = {"epoch": epoch, "seed": seed, **play_episode(self.env, self.learner, seed, True)}
@@ -220,6 +221,7 @@ class Run:
         evals = self.evaluate(epoch) if (epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs else []
         seconds = time.perf_counter() - started
         loop["wall_seconds"] += seconds
+        loop["cpu_seconds"] = loop.get("cpu_seconds", 0.0) + time.process_time() - cpu_started
         record["seconds"] = round(seconds, 4)
         record["wall_time"] = round(loop["wall_seconds"], 3)
         loop["collisions"] += int(record["collision"])
@@ -254,6 +256,7 @@ class Run:
             "off_road_ratio": loop["off_roads"] / max(loop["epochs_done"], 1),
             "final_eval_return": loop["last_eval_return"],
             "wall_seconds": round(loop["wall_seconds"], 3),
+            "cpu_seconds": round(loop.get("cpu_seconds", 0.0), 3),  # this process's: what the wall time is when idle
             "device": cfg.device,
             "version": mixed_traffic.__version__,
         }

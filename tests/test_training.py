@@ -57,6 +57,7 @@ SUMMARY_KEYS = {
     "collision_ratio",
     "final_eval_return",
     "wall_seconds",
+    "cpu_seconds",
 }
 
 
