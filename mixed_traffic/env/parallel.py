@@ -53,6 +53,12 @@ from mixed_traffic.world.world import World
 
 EGO = "ego"
 LATERAL_NAMES = {act.LEFT: "left", act.KEEP: "keep", act.RIGHT: "right"}
+END_INFO_KEYS = {"collision": "collision", "off_road": "off_road", "road_end": "reached_end"}  # terminate_on -> info
+
+
+def _is_int(a) -> bool:
+    """An int or a numpy integer, not a bool (plain ints, the common case, are told first)."""
+    return type(a) is int or (isinstance(a, (int, np.integer)) and not isinstance(a, (bool, np.bool_)))
 
 
 class MixedTrafficParallelEnv(ParallelEnv):
@@ -167,17 +173,19 @@ class MixedTrafficParallelEnv(ParallelEnv):
             contacts.extend(self.world.step(s.dt))
         self.decisions += 1
         entered = self._admit_inflow()
-        observations, rewards, infos = self._observe(contacts, np.append(lateral, np.full(entered, act.KEEP)))
+        if entered:
+            lateral = np.append(lateral, np.full(entered, act.KEEP))
+        observations, rewards, infos = self._observe(contacts, lateral)
         ego_info = infos[EGO]
-        ends = {"collision": "collision", "off_road": "off_road", "road_end": "reached_end"}  # reason -> info key
-        ego_done = any(ego_info[ends[reason]] for reason in s.terminate_on)
+        ego_done = any(ego_info[END_INFO_KEYS[reason]] for reason in s.terminate_on)
         out_of_time = self.decisions >= s.max_decisions and not ego_done
+        over = ego_done or out_of_time
         terminations = {EGO: ego_done}
         truncations = {EGO: out_of_time}
-        for i, name in enumerate(self._names[1:], start=1):
-            terminations[name] = bool(self._crashed[i]) and (ego_done or out_of_time)
-            truncations[name] = (ego_done or out_of_time) and not terminations[name]
-        if ego_done or out_of_time:
+        for name, crashed in zip(self._names[1:], self._crashed[1:].tolist(), strict=True):
+            terminations[name] = crashed and over
+            truncations[name] = over and not crashed
+        if over:
             self.agents = []
         if self.render_mode == "human":
             self.render()
@@ -191,12 +199,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 f"no action for {missing}; every live agent needs one "
                 "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
             )
-        unknown = sorted(set(actions) - set(self._names))
+        unknown = sorted(actions.keys() - self._names)
         if unknown:
             raise ValueError(f"actions for unknown agents {unknown}; the agents on the road are {self._names}")
         for name in self._names:
             a = actions[name]
-            if isinstance(a, (bool, np.bool_)) or not isinstance(a, (int, np.integer)) or not 0 <= a < act.N_ACTIONS:
+            if not _is_int(a) or not 0 <= a < act.N_ACTIONS:
                 raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
         indices = np.fromiter((actions[name] for name in self._names), dtype=np.int64)
         return np.divmod(indices, 3)
