@@ -18,6 +18,7 @@ takes floats or numpy arrays that broadcast, and returns finite values for finit
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -63,6 +64,11 @@ class RegretParams:
         infinite = [name for name, value in self.__dict__.items() if not np.isfinite(value)]
         if infinite:
             raise ValueError(f"RegretParams must be finite; {infinite} are not.")
+
+    @functools.cached_property
+    def collision_regret(self) -> float:
+        """q(-1): the regret of a change that ends in a collision, the same in every situation."""
+        return _regret_scalar(-1.0, self)
 
 
 def regret_effect(du, params: RegretParams = RegretParams()):
@@ -156,7 +162,7 @@ def _net_advantage_scalar(v_s, v_c, v_f, v_b, d, params: RegretParams) -> float:
         w = math.exp(-params.beta1 * exponent) if params.beta1 > 0 else 1.0
     v_s_c, v_f_c = max(v_s, MIN_SPEED), max(v_f, MIN_SPEED)
     du_nc = params.eta1 * (v_b / (v_s_c * v_f_c**2) - 1.0 / v_f_c**2)
-    return w * _regret_scalar(du_nc, params) + (1.0 - w) * _regret_scalar(-1.0, params)
+    return w * _regret_scalar(du_nc, params) + (1.0 - w) * params.collision_regret
 
 
 def _regret_scalar(du: float, params: RegretParams) -> float:
