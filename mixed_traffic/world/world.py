@@ -74,6 +74,7 @@ class World:
         self._contacts: list[Contact] = []
         self._state: VehicleState | None = None
         self._cos_sin: tuple[np.ndarray, np.ndarray] | None = None  # of the headings, with the state
+        self._spec_arrays: SpecArrays | None = None  # built on demand, see spec_arrays
         self._rows: np.ndarray | None = None  # (n,) each vehicle's row in pymunk's body order
         self._commands = np.zeros((0, 5))  # (bodies, 5) what set_space_bodies writes, pymunk's order
         self._tyre_out = np.zeros((0, 5))  # (n, 5) the tyre update, vehicle order
@@ -105,6 +106,13 @@ class World:
         self.space.add(edge)
 
     @property
+    def spec_arrays(self) -> SpecArrays:
+        """Every vehicle's spec as (n,) arrays."""
+        if self._spec_arrays is None:
+            self._spec_arrays = SpecArrays(self.specs)
+        return self._spec_arrays
+
+    @property
     def n_vehicles(self) -> int:
         return len(self.specs)
 
@@ -117,7 +125,7 @@ class World:
         self._index_of[shape] = index
         self._bodies.append(body)
         self.specs.append(spec)
-        self.spec_arrays = SpecArrays(self.specs)
+        self._spec_arrays = None  # rebuilt when next asked for: not once per vehicle added
         self.steer = np.append(self.steer, 0.0)
         self.throttle = np.append(self.throttle, 0.0)
         self._state = self._rows = None
