@@ -63,9 +63,8 @@ def find_neighbours(x, y, length, width, road: Road, obstacles: np.ndarray | Non
     if obstacles is not None and len(obstacles):
         x, y, length, width = (np.concatenate([v, obstacles[:, k]]) for k, v in enumerate((x, y, length, width)))
     n = len(x)
-    order = np.argsort(x, kind="stable")  # (n,) by x, ties by index
-    rank = np.empty(n, dtype=np.intp)
-    rank[order] = np.arange(n)
+    order = x.argsort(kind="stable")  # (n,) by x, ties by index
+    rank = order.argsort()  # (n,) each vehicle's place in that order
     sorted_x = x[order]
     occupied = occupancy(y, width, road)  # (n, lanes)
     # Occupants by (lane, rank), then a sentinel beyond every key so that lookups stay in bounds.
@@ -76,25 +75,21 @@ def find_neighbours(x, y, length, width, road: Road, obstacles: np.ndarray | Non
     member_rank = np.concatenate((member_rank, [0]))
 
     lanes = np.arange(road.n_lanes)
-    own_rank = rank[:n_vehicles, None]
-    before = keys.searchsorted(lanes * n + own_rank)  # (n_vehicles, lanes): occupants ranked below
+    lane_keys = lanes * n  # the first key of each lane
+    before = keys.searchsorted(lane_keys + rank[:n_vehicles, None])  # (n_vehicles, lanes): occupants ranked below
     front_pos = before + occupied[:n_vehicles]  # a vehicle in the lane skips itself
     rear_pos = before - 1  # -1: the sentinel, in no lane
     # Behind, at one x, the lowest index is nearest: the first occupant of that x in the lane.
     rear_x_first = sorted_x.searchsorted(sorted_x[member_rank[rear_pos]])  # its rank
-    rear_pos = np.where(member_lane[rear_pos] == lanes, keys.searchsorted(lanes * n + rear_x_first), -1)
+    rear_pos = np.where(member_lane[rear_pos] == lanes, keys.searchsorted(lane_keys + rear_x_first), -1)
 
-    own_x, own_length = x[:n_vehicles, None], length[:n_vehicles, None]
-
-    def neighbour(pos):
-        found = member_lane[pos] == lanes
-        j = np.where(found, member[pos], -1)
-        gap = np.abs(x[j] - own_x) - (own_length + length[j]) / 2
-        return j, np.where(found, gap, np.inf)
-
-    front, front_gap = neighbour(front_pos)
-    rear, rear_gap = neighbour(rear_pos)
-    return Neighbours(front, front_gap, rear, rear_gap, road.lane_of(y[:n_vehicles]))
+    # Both neighbours in every lane at once: (n_vehicles, 2 * lanes), ahead then behind.
+    pos = np.concatenate((front_pos, rear_pos), axis=1)
+    found = member_lane[pos] == np.concatenate((lanes, lanes))
+    j = np.where(found, member[pos], -1)
+    gap = np.where(found, np.abs(x[j] - x[:n_vehicles, None]) - (length[:n_vehicles, None] + length[j]) / 2, np.inf)
+    k = road.n_lanes
+    return Neighbours(j[:, :k], gap[:, :k], j[:, k:], gap[:, k:], road.lane_of(y[:n_vehicles]))
 
 
 def find_neighbours_all_pairs(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:
