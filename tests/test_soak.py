@@ -1,4 +1,5 @@
 import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 
@@ -22,6 +23,39 @@ def test_short_soak_on_dense_traffic_stays_clean():
     assert result.bodies_at_reset == (25, 25) and result.shapes_at_reset == (27, 27)  # 24 MVs + ego, 2 edge walls
     assert result.most_live_spaces == 1
     assert result.rss_growth < 0.05
+
+
+# Run in a fresh interpreter: in the test process, memory freed by earlier tests takes the
+# leaked allocations without resident memory growing.
+RESET_LOOP = """
+import gc, os, mixed_traffic
+
+def resident_bytes():
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+env = mixed_traffic.ego_env("paper-two-lane")
+for seed in range(300):  # warm-up: caches, allocator pools
+    env.reset(seed=seed)
+    env.step(4)
+gc.collect()
+before = resident_bytes()
+for seed in range(2000):
+    env.reset(seed=seed)
+    env.step(4)
+gc.collect()
+print((resident_bytes() - before) / 2000)
+"""
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="pymunk 7.4's batch.Buffer never frees its C arrays and World makes 3 per reset, with about 2 kB "
+    "a reset more from a cause not yet found; the full soak grew 31%. Remove this mark once world/ is fixed.",
+)
+def test_resets_do_not_grow_resident_memory():
+    out = subprocess.run([sys.executable, "-c", RESET_LOOP], capture_output=True, text=True, check=True).stdout
+    assert float(out) < 200, f"resident memory grew {float(out):.0f} bytes a reset"
 
 
 def test_soak_reports_a_non_finite_observation(monkeypatch):
