@@ -161,9 +161,10 @@ class World:
         pymunk keeps its bodies in one order while none is added or removed (and none
         sleeps: sleeping is off), so this runs again only after :meth:`add_vehicle`.
         """
-        ids = Buffer()
-        get_space_bodies(self.space, BodyFields.BODY_ID, ids)
-        row_of = {body_id: row for row, body_id in enumerate(np.frombuffer(ids.int_buf(), dtype=np.uint64).tolist())}
+        self._read.clear()  # the state's buffer, not a new one: pymunk never frees a Buffer's arrays
+        get_space_bodies(self.space, BodyFields.BODY_ID, self._read)
+        ids = np.frombuffer(self._read.int_buf(), dtype=np.uint64).tolist()
+        row_of = {body_id: row for row, body_id in enumerate(ids)}
         self._rows = np.array([row_of[body.id] for body in self._bodies], dtype=np.intp)
         self._commands = np.zeros((len(row_of), 5))  # the static body's record stays zero and is ignored
         self._write.set_float_buf(self._commands.ravel())  # pymunk reads this array itself: filled in place
