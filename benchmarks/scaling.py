@@ -16,6 +16,7 @@ Run::
 
     python benchmarks/scaling.py                       # the table
     python benchmarks/scaling.py --plot docs/figures/scaling.png --json scaling.json
+    python benchmarks/scaling.py --plot docs/figures/scaling.png --before old.json  # old run dashed
     PYTHONPATH=/path/to/other/checkout python benchmarks/scaling.py   # another version's figures
 """
 
@@ -102,7 +103,8 @@ def print_table(rows: list[dict]) -> None:
     print(f"(mixed_traffic from {Path(mixed_traffic.__file__).parent}; load average {os.getloadavg()[0]:.2f})")
 
 
-def plot(rows: list[dict], path: str, title: str) -> None:
+def plot(rows: list[dict], path: str, title: str, before: list[dict] | None = None) -> None:
+    """Both panels; ``before``: an earlier run's rows (``--json``), drawn dashed for comparison."""
     try:
         import matplotlib
     except ImportError:
@@ -111,11 +113,14 @@ def plot(rows: list[dict], path: str, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, (rate_ax, cost_ax) = plt.subplots(1, 2, figsize=(10, 4))
-    for env_name, marker in (("ego_env", "o"), ("parallel_env", "s")):
-        mine = [r for r in rows if r["env"] == env_name]
-        sizes = [r["vehicles"] for r in mine]
-        rate_ax.plot(sizes, [r["decisions_per_s"] for r in mine], marker=marker, label=env_name)
-        cost_ax.plot(sizes, [r["us_per_vehicle_step"] for r in mine], marker=marker, label=env_name)
+    runs = [(rows, "-", "")] + ([(before, "--", " (before)")] if before else [])
+    for run_rows, style, suffix in runs:
+        for env_name, marker, colour in (("ego_env", "o", "C0"), ("parallel_env", "s", "C1")):
+            mine = [r for r in run_rows if r["env"] == env_name]
+            sizes = [r["vehicles"] for r in mine]
+            line = {"marker": marker, "linestyle": style, "color": colour, "label": env_name + suffix}
+            rate_ax.plot(sizes, [r["decisions_per_s"] for r in mine], **line)
+            cost_ax.plot(sizes, [r["us_per_vehicle_step"] for r in mine], **line)
     rate_ax.set(xscale="log", yscale="log", xlabel="vehicles (ego + MVs)", ylabel="decisions / s")
     cost_ax.set(xscale="log", xlabel="vehicles (ego + MVs)", ylabel="us per vehicle-step", ylim=(0, None))
     for ax in (rate_ax, cost_ax):
@@ -136,12 +141,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--plot", metavar="PNG", help="write the plot here (docs/figures/scaling.png)")
     parser.add_argument("--title", default="mixed-traffic: cost of a decision vs traffic (random ego actions)")
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this JSON file")
+    parser.add_argument("--before", metavar="JSON", help="an earlier run's --json, drawn dashed on the plot")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as folder:
         rows = run(args.seconds, args.warmup, Path(folder))
     print_table(rows)
     if args.plot:
-        plot(rows, args.plot, args.title)
+        before = json.loads(Path(args.before).read_text(encoding="utf-8")) if args.before else None
+        plot(rows, args.plot, args.title, before)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
