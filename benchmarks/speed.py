@@ -23,6 +23,7 @@ Run::
     python benchmarks/speed.py                    # the table, ~5 s per measurement
     python benchmarks/speed.py --seconds 2 --json speed.json
     python benchmarks/speed.py --profile          # cProfile of ego_env with 20 MVs instead
+    python benchmarks/speed.py --clock cpu        # per CPU second: steadier on a shared machine
 """
 
 from __future__ import annotations
@@ -90,17 +91,25 @@ def warm_up(step: Callable[[], bool], seconds: float) -> None:
         step()
 
 
-def measure(step: Callable[[], bool], seconds: float, warmup: float) -> tuple[float, int]:
-    """Decisions per second of ``step()`` (one decision per call) over ``seconds``, and episodes ended."""
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}  # --clock
+
+
+def measure(step: Callable[[], bool], seconds: float, warmup: float, clock: str = "wall") -> tuple[float, int]:
+    """Decisions per second of ``step()`` (one decision per call) over ``seconds``, and episodes ended.
+
+    ``clock="cpu"`` counts this process's CPU time instead of wall time: steadier where other
+    jobs share the cores (the process's time off the CPU is not counted).
+    """
     warm_up(step, warmup)
+    now_fn = CLOCKS[clock]
     n = episodes = 0
-    start = time.perf_counter()
+    start = now_fn()
     end = start + seconds
     now = start
     while now < end:
         episodes += step()
         n += 1
-        now = time.perf_counter()
+        now = now_fn()
     return n / (now - start), episodes
 
 
@@ -200,7 +209,7 @@ def highway_available() -> bool:
 # --- the report -------------------------------------------------------------------------
 
 
-def run_all(seconds: float, warmup: float, twenty_path: str) -> dict:
+def run_all(seconds: float, warmup: float, twenty_path: str, clock: str = "wall") -> dict:
     scenarios = {2: "paper-two-lane", 20: twenty_path}
     names = {2: "paper-two-lane", 20: "twenty-mv"}
     figures: dict[str, float] = {}
@@ -210,13 +219,13 @@ def run_all(seconds: float, warmup: float, twenty_path: str) -> dict:
         for env_name, stepper in (("ego_env", ego_env_stepper), ("parallel_env", parallel_env_stepper)):
             case = f"{env_name}/{names[vehicles]}"
             print(f"measuring {case} ...", flush=True)
-            figures[case], episodes[case] = measure(stepper(scenario), seconds, warmup)
+            figures[case], episodes[case] = measure(stepper(scenario), seconds, warmup, clock)
             rows.append((case, env_name, vehicles))
     if highway_available():
         for vehicles in scenarios:
             case = f"{HIGHWAY_ID}/{vehicles}"
             print(f"measuring {case} ...", flush=True)
-            figures[case], episodes[case] = measure(highway_env_stepper(vehicles), seconds, warmup)
+            figures[case], episodes[case] = measure(highway_env_stepper(vehicles), seconds, warmup, clock)
             rows.append((case, HIGHWAY_ID, vehicles))
     ratios = {}
     for case, env_name, vehicles in rows:
@@ -264,6 +273,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--warmup", type=float, default=1.0, help="warm-up seconds before each measurement")
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this JSON file")
     parser.add_argument(
+        "--clock", choices=sorted(CLOCKS), default="wall", help="decisions per wall second (default) or per CPU second"
+    )
+    parser.add_argument(
         "--profile", action="store_true", help="instead of the table, cProfile ego_env with 20 MVs for --seconds"
     )
     args = parser.parse_args(argv)
@@ -274,7 +286,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.profile:
             profile(args.seconds, args.warmup, twenty_path)
             return
-        results = run_all(args.seconds, args.warmup, twenty_path)
+        results = run_all(args.seconds, args.warmup, twenty_path, args.clock)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
