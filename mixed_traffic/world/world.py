@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import ffi, lib
 from pymunk.batch import BodyFields, Buffer, get_space_bodies, set_space_bodies
 
 from mixed_traffic.world.road import Road
@@ -60,6 +61,26 @@ class VehicleState(NamedTuple):
     width: np.ndarray  # [m]
 
 
+class _FreedBuffer(Buffer):
+    """A ``pymunk.batch.Buffer`` whose C arrays are freed with it.
+
+    pymunk 7.4's Buffer allocates a float and an int array in C and never frees them: a
+    World leaked about 1.8 kB a reset with 25 vehicles (the arrays a state read grows,
+    plus 160 B a Buffer), measured with ``mallinfo2`` over 3,000 worlds.
+    """
+
+    def __init__(self) -> None:  # not Buffer's: it allocates the arrays with no way to free them
+        self._float_arr = ffi.gc(lib.pmFloatArrayNew(0), lib.pmFloatArrayFree)
+        self._int_arr = ffi.gc(lib.pmIntArrayNew(0), lib.pmIntArrayFree)
+        self._float_buf = self._int_buf = None
+
+    def set_float_buf(self, buffer) -> None:
+        # The float array then points at the caller's memory, which it must not free: a
+        # plain struct (freed with its Python object, not what it points at) replaces it.
+        self._float_arr = ffi.new("pmFloatArray *")
+        super().set_float_buf(buffer)
+
+
 class World:
     def __init__(self, road: Road):
         self.road = road
@@ -78,7 +99,7 @@ class World:
         self._rows: np.ndarray | None = None  # (n,) each vehicle's row in pymunk's body order
         self._commands = np.zeros((0, 5))  # (bodies, 5) what set_space_bodies writes, pymunk's order
         self._tyre_out = np.zeros((0, 5))  # (n, 5) the tyre update, vehicle order
-        self._read, self._write = Buffer(), Buffer()
+        self._read, self._write = _FreedBuffer(), _FreedBuffer()
         self._add_edges()
         self.space.on_collision(VEHICLE, VEHICLE, begin=self._on_vehicles)
         self.space.on_collision(VEHICLE, EDGE, begin=self._on_edge)
@@ -161,7 +182,7 @@ class World:
         pymunk keeps its bodies in one order while none is added or removed (and none
         sleeps: sleeping is off), so this runs again only after :meth:`add_vehicle`.
         """
-        self._read.clear()  # the state's buffer, not a new one: pymunk never frees a Buffer's arrays
+        self._read.clear()  # the state's buffer, not a new one
         get_space_bodies(self.space, BodyFields.BODY_ID, self._read)
         ids = np.frombuffer(self._read.int_buf(), dtype=np.uint64).tolist()
         row_of = {body_id: row for row, body_id in enumerate(ids)}
