@@ -48,11 +48,6 @@ print((resident_bytes() - before) / 2000)
 """
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="pymunk 7.4's batch.Buffer never frees its C arrays and World makes 3 per reset, with about 2 kB "
-    "a reset more from a cause not yet found; the full soak grew 31%. Remove this mark once world/ is fixed.",
-)
 def test_resets_do_not_grow_resident_memory():
     out = subprocess.run([sys.executable, "-c", RESET_LOOP], capture_output=True, text=True, check=True).stdout
     assert float(out) < 200, f"resident memory grew {float(out):.0f} bytes a reset"

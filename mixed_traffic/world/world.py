@@ -12,6 +12,8 @@ rebuilt space is what makes an episode replay exactly.
 
 from __future__ import annotations
 
+import gc
+import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -61,6 +63,27 @@ class VehicleState(NamedTuple):
     width: np.ndarray  # [m]
 
 
+_spaces: weakref.WeakSet[pymunk.Space] = weakref.WeakSet()  # every space not yet freed, dead or alive
+_COLLECT_AT_LEAST = 16  # spaces; see _collect_dead_spaces
+_collect_at = _COLLECT_AT_LEAST
+
+
+def _collect_dead_spaces() -> None:
+    """Run a full garbage collection once the spaces not yet freed have doubled since the last.
+
+    Every pymunk Body, Shape and CollisionHandler holds a cffi handle to itself, so a dropped
+    world is freed only by a full collection, which Python runs by its count of objects: it
+    does not see the native memory behind them (about 330 kB a dropped dense-highway world
+    after 30 steps: chipmunk's contact buffers, pools and spatial index). Resident memory
+    grew 5 kB a reset over 4,000 resets; a full collection takes about 12 ms (a reset 6 ms),
+    so one every 16 or more worlds, not every reset.
+    """
+    global _collect_at
+    if len(_spaces) >= _collect_at:
+        gc.collect()
+        _collect_at = max(_COLLECT_AT_LEAST, 2 * len(_spaces))
+
+
 class _FreedBuffer(Buffer):
     """A ``pymunk.batch.Buffer`` whose C arrays are freed with it.
 
@@ -84,7 +107,9 @@ class _FreedBuffer(Buffer):
 class World:
     def __init__(self, road: Road):
         self.road = road
+        _collect_dead_spaces()
         self.space = pymunk.Space()
+        _spaces.add(self.space)
         self.space.gravity = (0.0, 0.0)
         self.specs: list[VehicleSpec] = []
         self.steer = np.zeros(0)  # (n,) [rad] front-wheel angles
