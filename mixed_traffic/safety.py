@@ -42,6 +42,8 @@ CHANGING_SPEED = 0.3  # [m/s] an MV moving sideways faster than this is changing
 SAFE_FALLBACK = action_index(KEEP, BRAKE)  # keep lane and decelerate
 _LATERAL_PART = np.array([split(a)[0] for a in range(N_ACTIONS)])  # 0 right, 1 keep, 2 left, per action
 _LONGITUDINAL_PART = np.array([split(a)[1] for a in range(N_ACTIONS)])  # 0 brake, 1 hold, 2 accelerate
+_KEEP_LANE = np.array([action_index(KEEP, split(a)[1]) for a in range(N_ACTIONS)])  # the same, keeping the lane
+_ACTIONS = np.arange(N_ACTIONS)
 
 
 @dataclass(frozen=True)
@@ -229,8 +231,11 @@ class SafetySupervisor:
         """(9,) bool: the actions that can reach the env in ``snapshot``, i.e. what the 9
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
+        # replacement() for all 9 at once
+        candidate = np.where(j.off_road | (_LATERAL_PART != KEEP), _KEEP_LANE, SAFE_FALLBACK)
+        candidate = np.where(j.unsafe[candidate], SAFE_FALLBACK, candidate)
         mask = np.zeros(N_ACTIONS, dtype=bool)
-        mask[[a if not j.unsafe[a] else replacement(j, a) for a in range(N_ACTIONS)]] = True
+        mask[np.where(j.unsafe, candidate, _ACTIONS)] = True
         return mask
 
 
