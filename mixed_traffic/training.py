@@ -17,8 +17,9 @@ played again, exactly as before (resuming is exact), so no completed epoch's rec
 lost and none is written twice. The checkpoint is rewritten after an epoch once
 ``checkpoint_seconds`` have passed since the last one (30 s; 0: after every epoch),
 after every evaluation and at the end: with a full replay buffer it is ~10 MB and ~0.1 s
-to write, which after every epoch would be a fifth of a reproduction's time. Checkpoints hold tensors and plain values
-only and load with ``torch.load(weights_only=True)``.
+to write, which after every epoch would be a fifth of a reproduction's time.
+Checkpoints hold tensors and plain values only and load with
+``torch.load(weights_only=True)``.
 
 Seeds: training epoch ``e`` of seed ``s`` resets the env with ``s * 100_000 + e``;
 evaluation episodes use ``EVAL_SEED_BASE + s * 1_000 + i`` (never a training seed).
