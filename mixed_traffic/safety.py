@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mixed_traffic.actions import ACCELERATE, BRAKE, KEEP, N_ACTIONS, action_index, split
+from mixed_traffic.actions import BRAKE, KEEP, N_ACTIONS, action_index, split
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
 from mixed_traffic.env.snapshot import TrafficSnapshot
@@ -223,7 +223,7 @@ class SafetySupervisor:
         action = int(action)
         if not j.unsafe[action]:
             return Verdict(action, False, action, None, None)
-        candidate = replacement(j, action)
+        candidate = int(replacements(j)[action])
         reason, mv = j.why(action)
         return Verdict(action, True, candidate, reason, mv, bool(j.unsafe[candidate]))
 
@@ -231,23 +231,14 @@ class SafetySupervisor:
         """(9,) bool: the actions that can reach the env in ``snapshot``, i.e. what the 9
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
-        # replacement() for all 9 at once
-        candidate = np.where(j.off_road | (_LATERAL_PART != KEEP), _KEEP_LANE, SAFE_FALLBACK)
-        candidate = np.where(j.unsafe[candidate], SAFE_FALLBACK, candidate)
         mask = np.zeros(N_ACTIONS, dtype=bool)
-        mask[np.where(j.unsafe, candidate, _ACTIONS)] = True
+        mask[np.where(j.unsafe, replacements(j), _ACTIONS)] = True
         return mask
 
 
-def replacement(j: Judgement, action: int) -> int:
-    """What an unsafe ``action`` becomes (SPEC §3): a lane change or an off-road action
-    keeps the lane, an acceleration brakes, anything else, or a replacement that is still
-    unsafe, keeps the lane and brakes."""
-    lateral, longitudinal = split(action)
-    if j.off_road[action] or lateral != KEEP:
-        candidate = action_index(KEEP, longitudinal)
-    elif longitudinal == ACCELERATE:
-        candidate = action_index(lateral, BRAKE)
-    else:
-        candidate = SAFE_FALLBACK
-    return SAFE_FALLBACK if j.unsafe[candidate] else candidate
+def replacements(j: Judgement) -> np.ndarray:
+    """(9,) int: what each action becomes if unsafe (SPEC §3): a lane change or an off-road
+    action keeps the lane, anything else (an acceleration included) keeps the lane and
+    brakes, and so does a replacement that is still unsafe."""
+    candidate = np.where(j.off_road | (_LATERAL_PART != KEEP), _KEEP_LANE, SAFE_FALLBACK)
+    return np.where(j.unsafe[candidate], SAFE_FALLBACK, candidate)

@@ -140,12 +140,17 @@ def test_checkpoint_roundtrip_and_clear_errors(tmp_path):
         safe.load(tmp_path / "full.pt")
 
 
-def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience(write_scenario):
-    alone = write_scenario(
-        'schema = 1\nname = "alone"\n[road]\nlength = 300.0\nlanes = 2\nlane_width = 3.5\n'
-        "[ego]\nlane = 1\nx = 20.0\nspeed = 10.0\n"
+def alone_in_the_left_lane(write_scenario):
+    return mixed_traffic.ego_env(
+        write_scenario(
+            'schema = 1\nname = "alone"\n[road]\nlength = 300.0\nlanes = 2\nlane_width = 3.5\n'
+            "[ego]\nlane = 1\nx = 20.0\nspeed = 10.0\n"
+        )
     )
-    env = mixed_traffic.ego_env(alone)
+
+
+def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience(write_scenario):
+    env = alone_in_the_left_lane(write_scenario)
     observation, _ = env.reset(seed=0)
     learner = SafeDDQN(env.scenario, seed=0)
     learner.epsilon = 0.0
@@ -163,11 +168,7 @@ def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience(writ
 
 
 def test_safe_ddqn_marks_what_can_be_taken_in_each_next_state(write_scenario):
-    alone = write_scenario(
-        'schema = 1\nname = "alone"\n[road]\nlength = 300.0\nlanes = 2\nlane_width = 3.5\n'
-        "[ego]\nlane = 1\nx = 20.0\nspeed = 10.0\n"
-    )
-    env = mixed_traffic.ego_env(alone)
+    env = alone_in_the_left_lane(write_scenario)
     observation, _ = env.reset(seed=0)
     learner = SafeDDQN(env.scenario, seed=0)
     learner.begin_epoch(1000)
