@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 from abc import ABC, abstractmethod
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -103,6 +104,27 @@ class Learner(ABC):
             self.load_state_dict(saved["state"])
         except (KeyError, RuntimeError, ValueError, TypeError) as error:
             raise CheckpointError(f"{path} does not fit this learner: {error}") from None
+
+
+@contextmanager
+def torch_threads(threads: int):
+    """Run the block with ``threads`` torch CPU threads, then restore the previous count.
+
+    Training is bit-reproducible for a seed with one thread (the default of every training
+    path: ``train``, ``reproduce``, the benchmark's training track). With more, MKL's
+    threaded matrix products may add partial sums in another order from run to run on some
+    machines; for networks this small one thread is also the fastest.
+    """
+    import torch
+
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, got {threads}")
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def read_checkpoint(path: str | os.PathLike) -> Any:

@@ -42,6 +42,7 @@ class Plan:
 def _train_one(folder: str, agent: str, seed: int, plan: Plan) -> dict:
     import torch
 
+    # before any torch op in a forked worker: a parent's OpenMP pool does not survive fork
     torch.set_num_threads(1)
     folder_path = Path(folder)
     if (folder_path / "summary.json").is_file():

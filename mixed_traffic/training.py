@@ -37,7 +37,7 @@ from typing import Any
 
 import mixed_traffic
 from mixed_traffic.fileio import atomic_write, atomic_write_text
-from mixed_traffic.learner import Learner, Transition, make_learner, read_checkpoint
+from mixed_traffic.learner import Learner, Transition, make_learner, read_checkpoint, torch_threads
 
 EVAL_SEED_BASE = 1_000_000_000
 TRAIN_SEED_STRIDE = 100_000
@@ -58,7 +58,16 @@ class RunConfig:
     eval_episodes: int = 3
     device: str = "cpu"
     checkpoint_seconds: float = 30.0  # rewrite checkpoint.pt at most this often (0: after every epoch)
+    threads: int = 1  # torch CPU threads while training (1: bit-reproducible, see learner.torch_threads)
     options: dict = field(default_factory=dict)  # passed to the learner
+
+    def __post_init__(self):
+        for name in ("epochs", "eval_every", "eval_episodes", "threads"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise RunError(f"{name} must be a whole number of at least 1, got {value!r}")
+        if self.checkpoint_seconds < 0:
+            raise RunError(f"checkpoint_seconds must be 0 or more, got {self.checkpoint_seconds!r}")
 
 
 def train_seed(seed: int, epoch: int) -> int:
@@ -203,8 +212,9 @@ class Run:
                 dynamic_ncols=True,
             )
         try:
-            while self.loop["epochs_done"] < cfg.epochs:
-                self._one_epoch(bar)
+            with torch_threads(cfg.threads):
+                while self.loop["epochs_done"] < cfg.epochs:
+                    self._one_epoch(bar)
         finally:
             if bar is not None:
                 bar.close()

@@ -194,3 +194,30 @@ def test_reproduce_on_ray_trains_the_same_runs_as_local_processes(tmp_path, shor
     for agent in ("safe-ddqn", "ddqn"):
         local, ray = (read_jsonl(tmp_path / where / agent / "seed-0" / "epochs.jsonl") for where in ("local", "ray"))
         assert strip(local) == strip(ray)
+
+
+def test_training_runs_on_one_torch_thread_and_restores_the_count(tmp_path, short, monkeypatch):
+    import torch
+
+    import mixed_traffic.training as training
+
+    seen = []
+    one_epoch = training.Run._one_epoch
+    monkeypatch.setattr(training.Run, "_one_epoch", lambda self, bar: (seen.append(torch.get_num_threads()), one_epoch(self, bar)))
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        train(tmp_path / "run", "ddqn", scenario=short, epochs=2, eval_every=2, eval_episodes=1)
+        assert seen == [1, 1] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize(
+    "setting", [{"epochs": 0}, {"eval_every": 0}, {"eval_episodes": -1}, {"threads": 0}, {"checkpoint_seconds": -1}]
+)
+def test_bad_settings_are_named_before_anything_is_written(tmp_path, short, setting):
+    (name,) = setting
+    with pytest.raises(RunError, match=f"{name} must be"):
+        train(tmp_path / "bad", "ddqn", scenario=short, **setting)
+    assert not (tmp_path / "bad").exists()

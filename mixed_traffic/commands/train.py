@@ -8,14 +8,11 @@ from mixed_traffic.cli import CommandError
 
 
 def cmd_train(args) -> int:
-    import torch
-
     from mixed_traffic.learner import CheckpointError, learner_names
     from mixed_traffic.training import RunError, train
 
     if args.agent not in learner_names():
         raise CommandError(f"unknown agent {args.agent!r}; installed learners: {', '.join(learner_names())}")
-    torch.set_num_threads(args.threads)
     try:
         summary = train(
             args.out,
@@ -28,6 +25,7 @@ def cmd_train(args) -> int:
             eval_every=args.eval_every,
             eval_episodes=args.eval_episodes,
             device=args.device,
+            threads=args.threads,
         )
     except (RunError, CheckpointError) as error:
         raise CommandError(str(error)) from None

@@ -6,7 +6,7 @@ from torch import nn
 import mixed_traffic
 from agents.ddqn import DDQN, QNetwork, SafeDDQN, double_dqn_targets, flatten_parameters
 from mixed_traffic.actions import BRAKE, HOLD, KEEP, LEFT, action_index
-from mixed_traffic.learner import CheckpointError, Transition, make_learner
+from mixed_traffic.learner import CheckpointError, Transition, make_learner, torch_threads
 
 
 def linear(weight, bias):
@@ -92,11 +92,13 @@ def transitions(n, seed=0):
 
 
 def trained(seed, updates=20):
+    # one torch thread, as every training path runs (learner.torch_threads says why)
     learner = DDQN(mixed_traffic.load_scenario("paper-two-lane"), seed=seed, learning_starts=64, batch_size=64)
-    for t in transitions(200):
-        learner.observe(t)
-    for _ in range(updates):
-        learner.update()
+    with torch_threads(1):
+        for t in transitions(200):
+            learner.observe(t)
+        for _ in range(updates):
+            learner.update()
     return learner
 
 
