@@ -113,7 +113,7 @@ class SafetySupervisor:
         self._kdt = self._k * dt  # [s]
         self._horizon = steps * dt  # [s]
         parts = np.array([-1.0, 0.0, 1.0])[:, None]  # right / brake, keep / hold, left / accelerate
-        self._dv = parts * acceleration * self._k  # (3, K) [m/s] speed change per longitudinal part
+        self._dv = parts * acceleration * self._kdt  # (3, K) [m/s] speed change per longitudinal part (v_x += a_x dt)
         self._dy = parts * lateral_speed * self._kdt  # (3, K) [m] lateral shift per lateral part
 
     @classmethod

@@ -116,3 +116,20 @@ def test_bad_action_is_rejected():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="0..8"):
         SafetySupervisor().check(9, env.snapshot())
+
+
+@pytest.mark.parametrize("gap, accelerating_is_safe", [(19.2, True), (18.9, False)])
+def test_the_ego_is_projected_with_euler_steps_of_its_acceleration(write_scenario, gap, accelerating_is_safe):
+    # An MV ahead in the ego's lane at the ego's speed. Accelerating (2 m/s^2, dt 0.1 s) for
+    # the 7 steps of t_pred = 0.7 s by v += a dt, x += v dt closes the gap by
+    # a dt^2 (1 + ... + 7) = 0.56 m at a closing speed of 1.4 m/s, which needs
+    # d_s + 1.4^2 / (2 a) = 18.49 m: unsafe below a gap of 19.05 m. Holding needs d_s = 18 m.
+    probe = {"name": "ahead", "lane": 0, "x": 60.0, "speed": 10.0, "best": 10.0}
+    supervisor, snapshot = situation(write_scenario, mvs=[probe])
+    centres = (snapshot.length[0] + snapshot.length[1]) / 2
+    ahead = {**probe, "x": float(snapshot.x[0]) + centres + gap}
+    supervisor, snapshot = situation(write_scenario, mvs=[ahead])
+    assert (supervisor.acceleration, supervisor.dt, supervisor.t_pred, supervisor.d_s) == (2.0, 0.1, 0.7, 18.0)
+    assert snapshot.x[1] - snapshot.x[0] - centres == pytest.approx(gap)
+    assert not supervisor.check(action_index(KEEP, HOLD), snapshot).unsafe
+    assert supervisor.check(action_index(KEEP, ACCELERATE), snapshot).unsafe is not accelerating_is_safe
