@@ -18,6 +18,9 @@ Cases, each with 2 and with 20 other vehicles:
 The 2-vehicle case is the built-in ``paper-two-lane`` scenario; the 20-vehicle case is a
 scenario file written to a temporary folder (2 lanes, 1000 m, 20 MVs at 25 m spacing per lane).
 
+After the table, the safety supervisor's cost per decision against one env step, timed
+side by side in one loop (random proposals, supervised, on both scenarios).
+
 Run::
 
     python benchmarks/speed.py                    # the table, ~5 s per measurement
@@ -147,6 +150,46 @@ def parallel_env_stepper(scenario: str) -> Callable[[], bool]:
     return step
 
 
+def supervisor_cost(scenario: str, seconds: float, warmup: float, clock: str = "wall") -> dict[str, float]:
+    """Microseconds per decision of the safety supervisor (judge, check and reachable, as
+    SafeRL's act does) and of the env step, in one loop of random proposals sent to the env
+    after the supervisor's replacement; and their ratio (the baselines issue: under 0.2)."""
+    from mixed_traffic.safety import SafetySupervisor
+
+    env = mixed_traffic.ego_env(scenario)
+    supervisor = SafetySupervisor.from_scenario(env.scenario)
+    rng = np.random.default_rng(SEED)
+    env.reset(seed=SEED)
+    now_fn = CLOCKS[clock]
+    spent = {"supervisor": 0.0, "env_step": 0.0}
+
+    def step():
+        t0 = now_fn()
+        snapshot = env.snapshot()
+        judgement = supervisor.judge(snapshot)
+        verdict = supervisor.check(int(rng.integers(N_ACTIONS)), snapshot, judgement)
+        supervisor.reachable(snapshot, judgement)
+        t1 = now_fn()
+        _, _, terminated, truncated, _ = env.step(verdict.replacement)
+        if terminated or truncated:
+            env.reset()
+        t2 = now_fn()
+        spent["supervisor"] += t1 - t0
+        spent["env_step"] += t2 - t1
+        return terminated or truncated
+
+    warm_up(step, warmup)
+    spent.update(supervisor=0.0, env_step=0.0)
+    decisions = 0
+    end = now_fn() + seconds
+    while now_fn() < end:
+        step()
+        decisions += 1
+    figures = {key: value / decisions * 1e6 for key, value in spent.items()}
+    figures["ratio"] = figures["supervisor"] / figures["env_step"]
+    return figures
+
+
 HIGHWAY_ID = "highway-fast-v0"
 HIGHWAY_KEYS = [
     "lanes_count",
@@ -233,7 +276,15 @@ def run_all(seconds: float, warmup: float, twenty_path: str, clock: str = "wall"
         if env_name != HIGHWAY_ID and reference:
             ratios[f"{env_name}/{vehicles}"] = figures[case] / reference
     print_table(rows, figures, episodes, ratios)
-    return {**figures, "ratios": ratios}
+    supervisor = {}
+    for vehicles, scenario in scenarios.items():
+        print(f"measuring the safety supervisor on {names[vehicles]} ...", flush=True)
+        supervisor[names[vehicles]] = cost = supervisor_cost(scenario, seconds, warmup, clock)
+        print(
+            f"  supervisor {cost['supervisor']:.1f} us, env step {cost['env_step']:.1f} us a decision: "
+            f"{cost['ratio']:.2f} of a step (target: under 0.20)"
+        )
+    return {**figures, "ratios": ratios, "supervisor": supervisor}
 
 
 def print_table(rows, figures, episodes, ratios) -> None:

@@ -44,6 +44,15 @@ _LATERAL_PART = np.array([split(a)[0] for a in range(N_ACTIONS)])  # 0 right, 1 
 _LONGITUDINAL_PART = np.array([split(a)[1] for a in range(N_ACTIONS)])  # 0 brake, 1 hold, 2 accelerate
 _KEEP_LANE = np.array([action_index(KEEP, split(a)[1]) for a in range(N_ACTIONS)])  # the same, keeping the lane
 _ACTIONS = np.arange(N_ACTIONS)
+# (9,) off-road masks per action, for each (right, keep, left) off-road combination
+_OFF_ROAD = {
+    (right, keep, left): np.array((right, keep, left))[_LATERAL_PART]
+    for right in (False, True)
+    for keep in (False, True)
+    for left in (False, True)
+}
+for _mask in _OFF_ROAD.values():
+    _mask.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -115,6 +124,7 @@ class SafetySupervisor:
         parts = np.array([-1.0, 0.0, 1.0])[:, None]  # right / brake, keep / hold, left / accelerate
         self._dv = parts * acceleration * self._kdt  # (3, K) [m/s] speed change per longitudinal part (v_x += a_x dt)
         self._dy = parts * lateral_speed * self._kdt  # (3, K) [m] lateral shift per lateral part
+        self._dy_first_last = self._dy[:, 0].tolist(), self._dy[:, -1].tolist()
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides) -> SafetySupervisor:
@@ -161,35 +171,52 @@ class SafetySupervisor:
         road, dt, a = snapshot.road, self.dt, self.acceleration
         x, v, y, length, width = snapshot.x, snapshot.speed, snapshot.y, snapshot.length, snapshot.width
         x0, v0, y0, half = float(x[0]), float(v[0]), float(y[0]), float(width[0]) / 2
-        # Only MVs that could come within d_s over the horizon matter.
-        closing = np.abs(v[1:] - v0) + a * self._horizon  # [m/s] at most
-        reach = (self.d_s + float(length.max())) + closing * self._horizon
-        if self.braking_margin:
-            reach += closing * closing / (2 * a)
-        near = np.flatnonzero(np.abs(x[1:] - x0) < reach)
-        mv_vy = np.zeros(len(x) - 1)
-        # The ego per longitudinal part (brake, hold, accelerate) and per lateral part
-        # (right, keep, left): (3, K). Speeds never drop below 0.
-        ego_v = np.maximum(v0 + self._dv, 0.0)
-        ego_x = x0 + np.cumsum(ego_v, axis=1) * dt
-        ego_y = y0 + self._dy
-        off_road = ((ego_y - half < -road.shoulder) | (ego_y + half > road.width + road.shoulder)).any(axis=1)
-        off_road = off_road[_LATERAL_PART]
+        # Off-road per lateral part: the ego moves sideways monotonically, so its extreme
+        # positions over the horizon are at the first or the last instant (right, keep, left).
+        low, high = -road.shoulder, road.width + road.shoulder
+        first, last = self._dy_first_last
+        off = (
+            y0 + last[0] - half < low or y0 + first[0] + half > high,
+            y0 - half < low or y0 + half > high,
+            y0 + first[2] - half < low or y0 + last[2] + half > high,
+        )
+        off_road = _OFF_ROAD[off]
+        # Only MVs that could come within d_s over the horizon matter (plain floats: most
+        # decisions have none near, and a loop over a few MVs costs less than numpy's calls).
+        xs, vs = x.tolist(), v.tolist()
+        extent, horizon = self.d_s + max(length.tolist()), self._horizon
+        near = []
+        for m in range(len(xs) - 1):
+            closing = abs(vs[m + 1] - v0) + a * horizon  # [m/s] at most
+            reach = extent + closing * horizon
+            if self.braking_margin:
+                reach += closing * closing / (2 * a)
+            if abs(xs[m + 1] - x0) < reach:
+                near.append(m)
+        near = np.array(near, dtype=np.intp)
+        mv_vy = np.zeros(len(xs) - 1)
         if len(near) == 0:
             conflict = np.zeros((N_ACTIONS, 0, len(self._k)), dtype=bool)
             return Judgement(off_road.copy(), off_road, conflict, near, mv_vy, snapshot.names)
-        mv_vy[near] = self.predict_mv_lateral_speeds(snapshot, near)
+        # The ego per longitudinal part (brake, hold, accelerate) and per lateral part
+        # (right, keep, left): (3, K). Speeds never drop below 0.
+        ego_v = np.maximum(v0 + self._dv, 0.0)
+        ego_x = x0 + np.add.accumulate(ego_v, axis=1) * dt
+        ego_y = y0 + self._dy
+        near_vy = mv_vy[near] = self.predict_mv_lateral_speeds(snapshot, near)
         # MVs at constant speed: (m, K).
         i = near + 1
         mv_v = np.maximum(v[i], 0.0)[:, None]
         mv_x = x[i, None] + mv_v * self._kdt
-        mv_y = y[i, None] + mv_vy[near, None] * self._kdt
+        mv_y = y[i, None] + near_vy[:, None] * self._kdt
         # Lanes occupied, as ranges [lo, hi) of lane indices; sharing one = ranges overlap.
-        # Per lateral part: (3, m, K).
-        lane_width, mv_half = road.lane_width, (width[i] / 2)[:, None]
-        ego_lo, ego_hi = np.floor((ego_y - half) / lane_width), np.ceil((ego_y + half) / lane_width)
-        mv_lo, mv_hi = np.floor((mv_y - mv_half) / lane_width), np.ceil((mv_y + mv_half) / lane_width)
-        top, bottom = np.minimum(ego_hi[:, None], mv_hi), np.maximum(ego_lo[:, None], mv_lo)
+        # The ego's 3 lateral parts and the m MVs in one (3 + m, K) array, then per lateral
+        # part: (3, m, K).
+        lane_width = road.lane_width
+        ys = np.concatenate((ego_y, mv_y))
+        halves = np.concatenate(((half, half, half), width[i] / 2))[:, None]
+        lo, hi = np.floor((ys - halves) / lane_width), np.ceil((ys + halves) / lane_width)
+        top, bottom = np.minimum(hi[:3, None], hi[3:]), np.maximum(lo[:3, None], lo[3:])
         overlap = top > bottom
         # The ego enters a lane it is not in now, and the MV is in that lane.
         now_lo, now_hi = math.floor((y0 - half) / lane_width), math.ceil((y0 + half) / lane_width)
@@ -204,8 +231,9 @@ class SafetySupervisor:
             too_close = gap < self.d_s + np.where(ahead, closing * closing / (2 * a), 0.0)
         else:
             too_close = gap < self.d_s
-        lat, lon = _LATERAL_PART, _LONGITUDINAL_PART
-        conflict = ((overlap[lat] & ahead_or_alongside[lon]) | entering[lat]) & too_close[lon]
+        # Action = 3 * lateral part + longitudinal part (mixed_traffic.actions): (3, 3, m, K) -> (9, m, K).
+        conflict = ((overlap[:, None] & ahead_or_alongside) | entering[:, None]) & too_close
+        conflict = conflict.reshape(N_ACTIONS, len(near), len(self._k))
         unsafe = off_road | conflict.any(axis=(1, 2))
         return Judgement(unsafe, off_road, conflict, near, mv_vy, snapshot.names)
 
@@ -231,6 +259,8 @@ class SafetySupervisor:
         """(9,) bool: the actions that can reach the env in ``snapshot``, i.e. what the 9
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
+        if not j.unsafe.any():
+            return np.ones(N_ACTIONS, dtype=bool)
         mask = np.zeros(N_ACTIONS, dtype=bool)
         mask[np.where(j.unsafe, replacements(j), _ACTIONS)] = True
         return mask

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
+from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, N_ACTIONS, RIGHT, action_index, split
 from mixed_traffic.safety import SafetySupervisor
 
 TWO_LANES = """
@@ -133,3 +133,9 @@ def test_the_ego_is_projected_with_euler_steps_of_its_acceleration(write_scenari
     assert snapshot.x[1] - snapshot.x[0] - centres == pytest.approx(gap)
     assert not supervisor.check(action_index(KEEP, HOLD), snapshot).unsafe
     assert supervisor.check(action_index(KEEP, ACCELERATE), snapshot).unsafe is not accelerating_is_safe
+
+
+def test_actions_are_numbered_lateral_part_first():
+    # judge() builds its (9, m, K) conflicts as (3 lateral, 3 longitudinal, m, K)
+    lateral, longitudinal = zip(*(split(a) for a in range(N_ACTIONS)), strict=True)
+    assert [3 * lat + lon for lat, lon in zip(lateral, longitudinal, strict=True)] == list(range(N_ACTIONS))

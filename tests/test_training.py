@@ -203,7 +203,9 @@ def test_training_runs_on_one_torch_thread_and_restores_the_count(tmp_path, shor
 
     seen = []
     one_epoch = training.Run._one_epoch
-    monkeypatch.setattr(training.Run, "_one_epoch", lambda self, bar: (seen.append(torch.get_num_threads()), one_epoch(self, bar)))
+    monkeypatch.setattr(
+        training.Run, "_one_epoch", lambda self, bar: (seen.append(torch.get_num_threads()), one_epoch(self, bar))
+    )
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
