@@ -179,6 +179,7 @@ class DDQN(Learner):
     """ConvRL: Double DQN with epsilon-greedy exploration (SPEC §4)."""
 
     name = "ddqn"
+    many_envs = True  # nothing kept per episode: epsilon follows the latest epoch begun
     masked_targets = False  # bootstrap over every action in s' (SafeDDQN: only those that can be taken)
 
     def __init__(self, scenario: Scenario, seed: int = 0, device: str = "cpu", **config):
@@ -202,12 +203,12 @@ class DDQN(Learner):
         self.updates = 0
         self.epsilon = self.config.epsilon_start
 
-    def begin_epoch(self, epoch: int) -> None:
+    def begin_epoch(self, epoch: int, env_index: int = 0) -> None:
         c = self.config
         fraction = min(epoch / c.epsilon_decay_epochs, 1.0) if c.epsilon_decay_epochs > 0 else 1.0
         self.epsilon = c.epsilon_start + fraction * (c.epsilon_end - c.epsilon_start)
 
-    def epoch_stats(self) -> dict:
+    def epoch_stats(self, env_index: int = 0) -> dict:
         return {"epsilon": round(self.epsilon, 6)}
 
     def greedy(self, observation: np.ndarray) -> int:
@@ -215,12 +216,12 @@ class DDQN(Learner):
             q = self.online(torch.as_tensor(observation, dtype=torch.float32, device=self.device)[None])
         return int(q.argmax(dim=1).item())
 
-    def act(self, observation, snapshot=None, explore: bool = False) -> int:
+    def act(self, observation, snapshot=None, explore: bool = False, env_index: int = 0) -> int:
         if explore and self.rng.random() < self.epsilon:
             return int(self.rng.integers(N_ACTIONS))
         return self.greedy(observation)
 
-    def observe(self, transition: Transition) -> None:
+    def observe(self, transition: Transition, env_index: int = 0) -> None:
         t = transition
         self.buffer.add(t.observation, t.action, t.reward * self.config.reward_scale, t.next_observation, t.terminated)
 
@@ -294,35 +295,42 @@ class SafeDDQN(DDQN):
         self.supervisor = SafetySupervisor.from_scenario(scenario, **(supervisor or {}))
         self.masked_targets = safe_targets
         self.collision_reward = -scenario.reward.w_s  # r_col: what an unsafe action is taught it would cost
-        self.interventions = 0
         self.last_verdict = None
-        self._last_row = None  # the buffer row of the last transition, whose s' is the state to act in next
+        # per env (training plays several episodes at once with num_envs > 1):
+        self._interventions: dict[int, int] = {}  # in the env's current epoch
+        self._last_row: dict[int, int | None] = {}  # the buffer row of the env's last transition, whose s'
+        # is the state that env acts in next
 
-    def begin_epoch(self, epoch: int) -> None:
-        super().begin_epoch(epoch)
-        self.interventions = 0
-        self._last_row = None
+    @property
+    def interventions(self) -> int:
+        """Actions replaced so far in the current epoch (all envs' current epochs together)."""
+        return sum(self._interventions.values())
 
-    def observe(self, transition: Transition) -> None:
+    def begin_epoch(self, epoch: int, env_index: int = 0) -> None:
+        super().begin_epoch(epoch, env_index)
+        self._interventions[env_index] = 0
+        self._last_row[env_index] = None
+
+    def observe(self, transition: Transition, env_index: int = 0) -> None:
         row = self.buffer.cursor
-        super().observe(transition)
-        self._last_row = None if transition.terminated else row
+        super().observe(transition, env_index)
+        self._last_row[env_index] = None if transition.terminated else row
 
-    def epoch_stats(self) -> dict:
-        return {**super().epoch_stats(), "interventions": self.interventions}
+    def epoch_stats(self, env_index: int = 0) -> dict:
+        return {**super().epoch_stats(env_index), "interventions": self._interventions.get(env_index, 0)}
 
-    def act(self, observation, snapshot=None, explore: bool = False) -> int:
+    def act(self, observation, snapshot=None, explore: bool = False, env_index: int = 0) -> int:
         proposed = super().act(observation, explore=explore)
         if snapshot is None:
             raise ValueError("safe-ddqn needs the env's snapshot() to supervise its actions")
         judgement = self.supervisor.judge(snapshot)
         verdict = self.supervisor.check(proposed, snapshot, judgement)
         self.last_verdict = verdict
-        if explore and self.masked_targets and self._last_row is not None:  # this state is the last one's s'
-            self.buffer.allow(self._last_row, self.supervisor.reachable(snapshot, judgement))
-        self._last_row = None
+        last_row = self._last_row.pop(env_index, None)
+        if explore and self.masked_targets and last_row is not None:  # this state is the last one's s'
+            self.buffer.allow(last_row, self.supervisor.reachable(snapshot, judgement))
         if verdict.unsafe:
-            self.interventions += 1
+            self._interventions[env_index] = self._interventions.get(env_index, 0) + 1
             # The unsafe experience, as if it had ended in a collision; but only where the
             # supervisor had a safe alternative: where every action is judged unsafe (an MV
             # cutting in close ahead) the state is to blame, not the action, and labelling

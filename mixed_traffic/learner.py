@@ -8,7 +8,10 @@ evaluation drive. They call, per decision::
     learner.observe(Transition(observation, action, reward, next_observation, terminated))
     learner.update()
 
-and per epoch ``begin_epoch(epoch)`` / ``epoch_stats()``. ``save(path)`` / ``load(path)``
+and per epoch ``begin_epoch(epoch)`` / ``epoch_stats()``. A learner that sets
+``many_envs = True`` can play several episodes at once (``train(..., num_envs=N)``): the
+loop then passes ``env_index=i`` (0 to N - 1) to ``act``, ``observe``, ``begin_epoch`` and
+``epoch_stats``, so that what it keeps per episode is kept per env. ``save(path)`` / ``load(path)``
 write and read the learner's state as tensors and plain numbers only, so a checkpoint
 loads with ``torch.load(weights_only=True)`` and never runs code.
 
@@ -56,6 +59,7 @@ class Learner(ABC):
     """An ego policy that can learn. Subclasses set ``name`` and implement ``act``."""
 
     name: str = "learner"
+    many_envs: bool = False  # True: act/observe/begin_epoch/epoch_stats take env_index (several episodes at once)
 
     def __init__(self, scenario: Scenario, seed: int = 0):
         self.scenario = scenario

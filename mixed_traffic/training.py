@@ -35,7 +35,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import mixed_traffic
+from mixed_traffic.actions import HOLD, KEEP, action_index
 from mixed_traffic.fileio import atomic_write, atomic_write_text
 from mixed_traffic.learner import Learner, Transition, make_learner, read_checkpoint, torch_threads
 
@@ -59,15 +62,24 @@ class RunConfig:
     device: str = "cpu"
     checkpoint_seconds: float = 30.0  # rewrite checkpoint.pt at most this often (0: after every epoch)
     threads: int = 1  # torch CPU threads while training (1: bit-reproducible, see learner.torch_threads)
+    num_envs: int = 1  # episodes played at once (> 1: in rounds, on mixed_traffic.vector_env; see Run)
+    vector_mode: str = "sync"  # with num_envs > 1: "sync" (this process) or "async" (a process per env)
     options: dict = field(default_factory=dict)  # passed to the learner
 
     def __post_init__(self):
-        for name in ("epochs", "eval_every", "eval_episodes", "threads"):
+        for name in ("epochs", "eval_every", "eval_episodes", "threads", "num_envs"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise RunError(f"{name} must be a whole number of at least 1, got {value!r}")
         if self.checkpoint_seconds < 0:
             raise RunError(f"checkpoint_seconds must be 0 or more, got {self.checkpoint_seconds!r}")
+        if self.vector_mode not in ("sync", "async"):
+            raise RunError(f"vector_mode must be 'sync' or 'async', got {self.vector_mode!r}")
+        if self.eval_every % self.num_envs:
+            raise RunError(
+                f"eval_every ({self.eval_every}) must be a multiple of num_envs ({self.num_envs}): "
+                "evaluations happen between rounds of num_envs epochs"
+            )
 
 
 def train_seed(seed: int, epoch: int) -> int:
@@ -103,6 +115,11 @@ def play_episode(env, learner: Learner, seed: int, explore: bool) -> dict[str, A
         total += reward
         speeds += info["speed"]
         steps += 1
+    return episode_result(total, steps, speeds, info, truncated)
+
+
+def episode_result(total: float, steps: int, speeds: float, info: dict, truncated: bool) -> dict[str, Any]:
+    """An episode's record from its summed rewards and speeds and its last info."""
     return {
         "return": round(total, 6),
         "steps": steps,
@@ -116,6 +133,62 @@ def play_episode(env, learner: Learner, seed: int, explore: bool) -> dict[str, A
     }
 
 
+IDLE_ACTION = action_index(KEEP, HOLD)  # what a sub-env whose epoch has ended is sent until the round ends
+
+
+def play_round(envs, learner: Learner, seeds: list[int]) -> list[dict[str, Any]]:
+    """Training epochs side by side, epoch ``i`` on sub-env ``i`` of ``envs`` reset with
+    ``seeds[i]``, until every one has ended; returns their results in order.
+
+    ``envs`` is a :func:`mixed_traffic.vector_env` with autoreset disabled. Each decision,
+    every sub-env still in its epoch acts (``env_index=i``), then the learner observes and
+    updates once per transition, sub-env by sub-env, as one env would in turn. A sub-env
+    whose epoch has ended (or that has none: ``len(seeds) < num_envs``) plays on unseeded,
+    unrecorded episodes with :data:`IDLE_ACTION` until the round ends, since a vector env
+    steps all its sub-envs together.
+    """
+    n, count = len(seeds), envs.num_envs
+    observations, _ = envs.reset(seed=[*seeds, *([None] * (count - n))])
+    totals, steps, speeds = [0.0] * n, [0] * n, [0.0] * n
+    ended: list[tuple[dict, bool] | None] = [None] * n
+    playing = list(range(n))
+    while playing:
+        snapshots = envs.call("snapshot")
+        actions = np.full(count, IDLE_ACTION)
+        for i in playing:
+            actions[i] = learner.act(observations[i], snapshots[i], explore=True, env_index=i)
+        next_observations, rewards, terminated, truncated, infos = envs.step(actions)
+        for i in playing:
+            reward = float(rewards[i])
+            transition = Transition(observations[i], int(actions[i]), reward, next_observations[i], bool(terminated[i]))
+            learner.observe(transition, env_index=i)
+            learner.update()
+            totals[i] += reward
+            speeds[i] += float(infos["speed"][i])
+            steps[i] += 1
+            if terminated[i] or truncated[i]:
+                ended[i] = (_sub_env_info(infos, i), bool(truncated[i]))
+        playing = [i for i in playing if ended[i] is None]
+        done = terminated | truncated
+        if playing and done.any():
+            restarted, _ = envs.reset(options={"reset_mask": done})
+            next_observations = np.where(done[:, None], restarted, next_observations)
+        observations = next_observations
+    return [episode_result(totals[i], steps[i], speeds[i], *ended[i]) for i in range(n)]
+
+
+def _sub_env_info(infos: dict, i: int) -> dict[str, Any]:
+    """Sub-env ``i``'s info from Gymnasium's batched infos, as plain Python values."""
+    return {
+        "collision": bool(infos["collision"][i]),
+        "collided_with": [str(name) for name in infos["collided_with"][i]],
+        "off_road": bool(infos["off_road"][i]),
+        "reached_end": bool(infos["reached_end"][i]),
+        "progress": float(infos["progress"][i]),
+        "speed": float(infos["speed"][i]),
+    }
+
+
 class Run:
     """One training run in one folder."""
 
@@ -126,9 +199,19 @@ class Run:
         self.checkpoint = self.folder / "checkpoint.pt"
         self.env = mixed_traffic.ego_env(config.scenario)
         self.eval_env = mixed_traffic.ego_env(config.scenario)
-        self.learner = make_learner(
-            config.agent, self.env.scenario, seed=config.seed, device=config.device, **config.options
-        )
+        options = dict(config.options)
+        if config.device != "cpu":  # learners without a device (random, cruise...) run on the CPU
+            options["device"] = config.device
+        try:
+            self.learner = make_learner(config.agent, self.env.scenario, seed=config.seed, **options)
+        except TypeError as error:  # an option the learner does not take
+            raise RunError(f"{config.agent} cannot be made with {sorted(options)}: {error}") from None
+        self.envs = None  # with num_envs > 1, while running: the vector env the rounds are played on
+        if config.num_envs > 1 and not self.learner.many_envs:
+            raise RunError(
+                f"{config.agent} plays one episode at a time (its learner does not set many_envs): "
+                "train it with num_envs=1"
+            )
         self.loop = {
             "epochs_done": 0,
             "offsets": {"epochs.jsonl": 0, "evals.jsonl": 0},
@@ -154,7 +237,8 @@ class Run:
         if not self.checkpoint.exists():
             raise RunError(f"nothing to resume in {self.folder}: no checkpoint.pt (start without --resume)")
         asked = json.loads((self.folder / "run.json").read_text())
-        for key in ("agent", "scenario", "seed"):
+        asked.setdefault("num_envs", 1)  # runs from before num_envs
+        for key in ("agent", "scenario", "seed", "num_envs"):
             if asked.get(key) != getattr(self.config, key):
                 raise RunError(
                     f"{self.folder} holds a run with {key} = {asked.get(key)!r}, not {getattr(self.config, key)!r}"
@@ -211,13 +295,25 @@ class Run:
                 unit="epoch",
                 dynamic_ncols=True,
             )
+        if cfg.num_envs > 1:
+            from gymnasium.vector import AutoresetMode
+
+            self.envs = mixed_traffic.vector_env(
+                cfg.num_envs, cfg.scenario, cfg.vector_mode, mv_infos=False, autoreset_mode=AutoresetMode.DISABLED
+            )
         try:
             with torch_threads(cfg.threads):
                 while self.loop["epochs_done"] < cfg.epochs:
-                    self._one_epoch(bar)
+                    if self.envs is None:
+                        self._one_epoch(bar)
+                    else:
+                        self._one_round(bar)
         finally:
             if bar is not None:
                 bar.close()
+            if self.envs is not None:
+                self.envs.close()
+                self.envs = None
         return self._finish()
 
     def _one_epoch(self, bar) -> None:
@@ -229,29 +325,52 @@ class Run:
         record = {"epoch": epoch, "seed": seed, **play_episode(self.env, self.learner, seed, True)}
         record.update(self.learner.epoch_stats())
         record.setdefault("interventions", 0)
-        evals = self.evaluate(epoch) if (epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs else []
+        self._close_epochs([record], started, cpu_started, bar)
+
+    def _one_round(self, bar) -> None:
+        """num_envs epochs at once (fewer in the last round), one per sub-env."""
+        cfg, loop = self.config, self.loop
+        epochs = range(loop["epochs_done"], min(loop["epochs_done"] + cfg.num_envs, cfg.epochs))
+        started, cpu_started = time.perf_counter(), time.process_time()
+        for i, epoch in enumerate(epochs):
+            self.learner.begin_epoch(epoch, env_index=i)
+        seeds = [train_seed(cfg.seed, epoch) for epoch in epochs]
+        records = []
+        results = play_round(self.envs, self.learner, seeds)
+        for i, (epoch, seed, result) in enumerate(zip(epochs, seeds, results, strict=True)):
+            record = {"epoch": epoch, "seed": seed, **result, **self.learner.epoch_stats(env_index=i)}
+            record.setdefault("interventions", 0)
+            records.append(record)
+        self._close_epochs(records, started, cpu_started, bar)
+
+    def _close_epochs(self, records: list[dict], started: float, cpu_started: float, bar) -> None:
+        """Evaluate if due, time, count, append the records, checkpoint if due, show progress."""
+        cfg, loop = self.config, self.loop
+        last = records[-1]["epoch"]
+        evals = self.evaluate(last) if (last + 1) % cfg.eval_every == 0 or last + 1 == cfg.epochs else []
         seconds = time.perf_counter() - started
         loop["wall_seconds"] += seconds
         loop["cpu_seconds"] = loop.get("cpu_seconds", 0.0) + time.process_time() - cpu_started
-        record["seconds"] = round(seconds, 4)
-        record["wall_time"] = round(loop["wall_seconds"], 3)
-        loop["collisions"] += int(record["collision"])
-        loop["off_roads"] += int(record["off_road"])
-        self._append("epochs.jsonl", [record])
+        for record in records:  # a round's epochs share its time
+            record["seconds"] = round(seconds / len(records), 4)
+            record["wall_time"] = round(loop["wall_seconds"], 3)
+            loop["collisions"] += int(record["collision"])
+            loop["off_roads"] += int(record["off_road"])
+        self._append("epochs.jsonl", records)
         if evals:
             self._append("evals.jsonl", evals)
             loop["last_eval_return"] = sum(e["return"] for e in evals) / len(evals)
-        loop["epochs_done"] = epoch + 1
-        if evals or time.perf_counter() - self._saved_at >= cfg.checkpoint_seconds or epoch + 1 == cfg.epochs:
+        loop["epochs_done"] = last + 1
+        if evals or time.perf_counter() - self._saved_at >= cfg.checkpoint_seconds or last + 1 == cfg.epochs:
             self._save_checkpoint()
         if bar is not None:
             bar.set_postfix(
                 collisions=loop["collisions"],
-                ret=f"{record['return']:.0f}",
-                eps=f"{record.get('epsilon', 0):.2f}",
+                ret=f"{records[-1]['return']:.0f}",
+                eps=f"{records[-1].get('epsilon', 0):.2f}",
                 refresh=False,
             )
-            bar.update(1)
+            bar.update(len(records))
 
     def _finish(self) -> dict:
         cfg, loop = self.config, self.loop

@@ -104,28 +104,30 @@ def test_resume_continues_the_epoch_count_and_keeps_every_record(tmp_path, short
     assert strip(read_jsonl(straight / "epochs.jsonl")) == strip(after)
 
 
-def test_a_run_killed_after_its_last_checkpoint_replays_the_epochs_since(tmp_path, short, monkeypatch):
+@pytest.mark.parametrize("num_envs", [1, 3])
+def test_a_run_killed_after_its_last_checkpoint_replays_the_epochs_since(tmp_path, short, monkeypatch, num_envs):
     folder = tmp_path / "run"
-    one_epoch = Run._one_epoch
+    play = "_one_epoch" if num_envs == 1 else "_one_round"  # one epoch, or a round of num_envs epochs
+    played = getattr(Run, play)
 
-    def killed_at_epoch_4(self, bar):
-        if self.loop["epochs_done"] == 4:
+    def killed_at_epoch_9(self, bar):
+        if self.loop["epochs_done"] == 9:
             raise KeyboardInterrupt
-        one_epoch(self, bar)
+        played(self, bar)
 
-    monkeypatch.setattr(Run, "_one_epoch", killed_at_epoch_4)
-    settings = {"scenario": short, "seed": 0, "eval_every": 3, "checkpoint_seconds": 1e9}
+    monkeypatch.setattr(Run, play, killed_at_epoch_9)
+    settings = {"scenario": short, "seed": 0, "eval_every": 6, "checkpoint_seconds": 1e9, "num_envs": num_envs}
     with pytest.raises(KeyboardInterrupt):
-        train(folder, "ddqn", epochs=6, **settings)  # checkpoints after epoch 2 (an evaluation) only
-    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == [0, 1, 2, 3]
-    monkeypatch.setattr(Run, "_one_epoch", one_epoch)
-    train(folder, "ddqn", epochs=6, resume=True, **settings)
+        train(folder, "ddqn", epochs=12, **settings)  # checkpoints after epoch 5 (an evaluation) only
+    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == list(range(9))
+    monkeypatch.setattr(Run, play, played)
+    train(folder, "ddqn", epochs=12, resume=True, **settings)
     straight = tmp_path / "straight"
-    train(straight, "ddqn", epochs=6, **settings)
+    train(straight, "ddqn", epochs=12, **settings)
     strip = lambda rs: [{k: v for k, v in r.items() if k not in ("seconds", "wall_time")} for r in rs]  # noqa: E731
     for name in ("epochs.jsonl", "evals.jsonl"):
         assert strip(read_jsonl(folder / name)) == strip(read_jsonl(straight / name))
-    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == list(range(6))
+    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == list(range(12))
 
 
 def test_resume_without_a_checkpoint_and_with_another_agent_fail_clearly(tmp_path, short):
@@ -223,3 +225,34 @@ def test_bad_settings_are_named_before_anything_is_written(tmp_path, short, sett
     with pytest.raises(RunError, match=f"{name} must be"):
         train(tmp_path / "bad", "ddqn", scenario=short, **setting)
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("agent", ["ddqn", "safe-ddqn"])
+def test_several_envs_play_epochs_in_rounds_the_same_in_sync_and_async_mode(tmp_path, short, agent):
+    settings = {"scenario": short, "epochs": 5, "seed": 2, "eval_every": 2, "eval_episodes": 1, "num_envs": 2}
+    summary = train(tmp_path / "sync", agent, **settings)
+    records = read_jsonl(tmp_path / "sync" / "epochs.jsonl")
+    assert [(r["epoch"], r["seed"]) for r in records] == [(e, 2 * 100_000 + e) for e in range(5)]
+    assert all(RECORD_KEYS <= set(r) for r in records)
+    assert all(isinstance(r["collided_with"], list) and isinstance(r["collision"], bool) for r in records)
+    assert summary["training_collisions"] == sum(r["collision"] for r in records)
+    # evaluations between rounds: after epochs 1 and 3, and at the end
+    assert [e["epoch"] for e in read_jsonl(tmp_path / "sync" / "evals.jsonl")] == [1, 3, 4]
+    train(tmp_path / "async", agent, vector_mode="async", **settings)
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in ("seconds", "wall_time")} for r in rs]  # noqa: E731
+    for name in ("epochs.jsonl", "evals.jsonl"):
+        assert strip(read_jsonl(tmp_path / "sync" / name)) == strip(read_jsonl(tmp_path / "async" / name))
+    if agent == "safe-ddqn":
+        assert summary["training_collisions"] == 0 and all(r["interventions"] > 0 for r in records)
+
+
+def test_several_envs_need_a_learner_that_plays_them_and_whole_rounds(tmp_path, short):
+    with pytest.raises(RunError, match="random plays one episode at a time"):
+        train(tmp_path / "a", "random", scenario=short, epochs=2, num_envs=2)
+    with pytest.raises(RunError, match="eval_every .5. must be a multiple of num_envs .2."):
+        train(tmp_path / "b", "ddqn", scenario=short, epochs=2, num_envs=2, eval_every=5)
+    with pytest.raises(RunError, match="vector_mode must be"):
+        train(tmp_path / "c", "ddqn", scenario=short, epochs=2, num_envs=2, eval_every=2, vector_mode="threads")
+    train(tmp_path / "d", "ddqn", scenario=short, epochs=2, eval_every=2)
+    with pytest.raises(RunError, match="num_envs = 1, not 2"):
+        train(tmp_path / "d", "ddqn", scenario=short, epochs=4, eval_every=2, num_envs=2, resume=True)

@@ -26,6 +26,8 @@ def cmd_train(args) -> int:
             eval_episodes=args.eval_episodes,
             device=args.device,
             threads=args.threads,
+            num_envs=args.num_envs,
+            vector_mode=args.vector_mode,
         )
     except (RunError, CheckpointError) as error:
         raise CommandError(str(error)) from None
@@ -89,6 +91,18 @@ def register(commands) -> None:
     train.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
     train.add_argument("--device", default="cpu", help="cpu (default), cuda, or auto (cuda when available)")
     train.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    train.add_argument(
+        "--num-envs",
+        type=int,
+        default=1,
+        help="epochs played at once, in rounds on a vector env (default: 1; --eval-every must be a multiple)",
+    )
+    train.add_argument(
+        "--vector-mode",
+        choices=("sync", "async"),
+        default="sync",
+        help="with --num-envs > 1: sub-envs in this process (sync, default) or one process each (async)",
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
 
