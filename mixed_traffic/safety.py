@@ -259,16 +259,29 @@ class SafetySupervisor:
         """(9,) bool: the actions that can reach the env in ``snapshot``, i.e. what the 9
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
-        if not j.unsafe.any():
-            return np.ones(N_ACTIONS, dtype=bool)
-        mask = np.zeros(N_ACTIONS, dtype=bool)
-        mask[np.where(j.unsafe, replacements(j), _ACTIONS)] = True
-        return mask
+        return _rules(j.unsafe, j.off_road)[1].copy()
 
 
 def replacements(j: Judgement) -> np.ndarray:
     """(9,) int: what each action becomes if unsafe (SPEC §3): a lane change or an off-road
     action keeps the lane, anything else (an acceleration included) keeps the lane and
     brakes, and so does a replacement that is still unsafe."""
-    candidate = np.where(j.off_road | (_LATERAL_PART != KEEP), _KEEP_LANE, SAFE_FALLBACK)
-    return np.where(j.unsafe[candidate], SAFE_FALLBACK, candidate)
+    return _rules(j.unsafe, j.off_road)[0]
+
+
+_RULES: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # (unsafe, off_road) masks -> (replacements, reachable)
+
+
+def _rules(unsafe: np.ndarray, off_road: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The replacements and the reachable mask for one (unsafe, off-road) pair of masks,
+    worked out once per pair (there are at most 2^9 * 2^3) and kept read-only."""
+    key = unsafe.tobytes() + off_road.tobytes()
+    rules = _RULES.get(key)
+    if rules is None:
+        candidate = np.where(off_road | (_LATERAL_PART != KEEP), _KEEP_LANE, SAFE_FALLBACK)
+        replacement = np.where(unsafe[candidate], SAFE_FALLBACK, candidate)
+        reachable = np.zeros(N_ACTIONS, dtype=bool)
+        reachable[np.where(unsafe, replacement, _ACTIONS)] = True
+        replacement.flags.writeable = reachable.flags.writeable = False
+        rules = _RULES[key] = (replacement, reachable)
+    return rules
