@@ -27,6 +27,7 @@ is as cheap as judging one.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -35,6 +36,7 @@ import numpy as np
 from mixed_traffic.actions import BRAKE, KEEP, N_ACTIONS, action_index, split
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
+from mixed_traffic.env.neighbours import lane_end_obstacles
 from mixed_traffic.env.snapshot import TrafficSnapshot
 from mixed_traffic.scenario import Scenario
 
@@ -74,9 +76,9 @@ class Judgement:
     unsafe: np.ndarray  # (9,) bool
     off_road: np.ndarray  # (9,) bool
     conflict: np.ndarray  # (9, m, K) bool: action, nearby MV, projected instant
-    near: np.ndarray  # (m,) indices (among the MVs) of the MVs that were checked
+    near: np.ndarray  # (m,) indices (among the MVs) of the MVs checked; from n_mv on, lane-end walls
     mv_lateral_speed: np.ndarray  # (n_mv,) [m/s] predicted lateral speeds (0 for MVs not checked)
-    names: tuple[str, ...]
+    names: tuple[str, ...]  # the ego's, the MVs', then the checked walls' ("end of lane 0")
 
     def why(self, action: int) -> tuple[str | None, str | None]:
         """(reason, MV name) for an action: reason is "off-road", "mv-lane-change",
@@ -86,7 +88,7 @@ class Judgement:
         if not self.unsafe[action]:
             return None, None
         m = int(self.near[np.argmax(self.conflict[action].any(axis=1))])
-        if self.mv_lateral_speed[m] != 0.0:
+        if m < len(self.mv_lateral_speed) and self.mv_lateral_speed[m] != 0.0:
             return "mv-lane-change", self.names[m + 1]
         return ("ego-lane-change" if _LATERAL_PART[action] != 1 else "following"), self.names[m + 1]
 
@@ -174,6 +176,13 @@ class SafetySupervisor:
         # Off-road per lateral part: the ego moves sideways monotonically, so its extreme
         # positions over the horizon are at the first or the last instant (right, keep, left).
         low, high = -road.shoulder, road.width + road.shoulder
+        crossing = False  # the ego's front may pass a lane's end within the horizon
+        for end in road.lane_ends:  # past a lane's end the edge on that side is the next lane line
+            front = x0 + float(length[0]) / 2
+            if front >= end.x:
+                low, high = (road.lane_width, high) if end.lane == 0 else (low, road.width - road.lane_width)
+            elif front + (v0 + a * self._horizon) * self._horizon >= end.x:
+                crossing = True
         first, last = self._dy_first_last
         off = (
             y0 + last[0] - half < low or y0 + first[0] + half > high,
@@ -185,36 +194,55 @@ class SafetySupervisor:
         # decisions have none near, and a loop over a few MVs costs less than numpy's calls).
         xs, vs = x.tolist(), v.tolist()
         extent, horizon = self.d_s + max(length.tolist()), self._horizon
-        near = []
-        for m in range(len(xs) - 1):
-            closing = abs(vs[m + 1] - v0) + a * horizon  # [m/s] at most
+
+        def within_reach(other_x: float, other_speed: float) -> bool:
+            closing = abs(other_speed - v0) + a * horizon  # [m/s] at most
             reach = extent + closing * horizon
             if self.braking_margin:
                 reach += closing * closing / (2 * a)
-            if abs(xs[m + 1] - x0) < reach:
-                near.append(m)
+            return abs(other_x - x0) < reach
+
+        near = [m for m in range(len(xs) - 1) if within_reach(xs[m + 1], vs[m + 1])]
+        # A lane drop within reach: the wall across the ending lane stands there like a
+        # stopped vehicle, and beyond it the road's edge is the next lane line.
+        walls = [wall for wall in _walls(road) if within_reach(wall[0], 0.0)] if road.lane_ends else []
         near = np.array(near, dtype=np.intp)
         mv_vy = np.zeros(len(xs) - 1)
-        if len(near) == 0:
+        names = snapshot.names
+        if len(near) == 0 and not walls and not crossing:
             conflict = np.zeros((N_ACTIONS, 0, len(self._k)), dtype=bool)
-            return Judgement(off_road.copy(), off_road, conflict, near, mv_vy, snapshot.names)
+            return Judgement(off_road.copy(), off_road, conflict, near, mv_vy, names)
         # The ego per longitudinal part (brake, hold, accelerate) and per lateral part
         # (right, keep, left): (3, K). Speeds never drop below 0.
         ego_v = np.maximum(v0 + self._dv, 0.0)
         ego_x = x0 + np.add.accumulate(ego_v, axis=1) * dt
         ego_y = y0 + self._dy
         near_vy = mv_vy[near] = self.predict_mv_lateral_speeds(snapshot, near)
-        # MVs at constant speed: (m, K).
+        # The others at constant speed: (m, K).
         i = near + 1
-        mv_v = np.maximum(v[i], 0.0)[:, None]
-        mv_x = x[i, None] + mv_v * self._kdt
-        mv_y = y[i, None] + near_vy[:, None] * self._kdt
+        other_x, other_v, other_y, other_length, other_width = x[i], np.maximum(v[i], 0.0), y[i], length[i], width[i]
+        if crossing:
+            off_road = self._off_road_past_lane_ends(road, ego_x + float(length[0]) / 2, ego_y, half)
+        if walls:
+            rows = np.array([w[:4] for w in walls])
+            near = np.concatenate((near, len(xs) - 1 + np.arange(len(walls))))
+            near_vy = np.concatenate((near_vy, np.zeros(len(walls))))
+            other_x, other_y = np.concatenate((other_x, rows[:, 0])), np.concatenate((other_y, rows[:, 1]))
+            other_length, other_width = (
+                np.concatenate((other_length, rows[:, 2])),
+                np.concatenate((other_width, rows[:, 3])),
+            )
+            other_v = np.concatenate((other_v, np.zeros(len(walls))))
+            names = names + tuple(w[4] for w in walls)
+        mv_v = other_v[:, None]
+        mv_x = other_x[:, None] + mv_v * self._kdt
+        mv_y = other_y[:, None] + near_vy[:, None] * self._kdt
         # Lanes occupied, as ranges [lo, hi) of lane indices; sharing one = ranges overlap.
         # The ego's 3 lateral parts and the m MVs in one (3 + m, K) array, then per lateral
         # part: (3, m, K).
         lane_width = road.lane_width
         ys = np.concatenate((ego_y, mv_y))
-        halves = np.concatenate(((half, half, half), width[i] / 2))[:, None]
+        halves = np.concatenate(((half, half, half), other_width / 2))[:, None]
         lo, hi = np.floor((ys - halves) / lane_width), np.ceil((ys + halves) / lane_width)
         top, bottom = np.minimum(hi[:3, None], hi[3:]), np.maximum(lo[:3, None], lo[3:])
         overlap = top > bottom
@@ -223,7 +251,7 @@ class SafetySupervisor:
         entering = overlap & ((top > now_hi) | (bottom < now_lo))
         # Per longitudinal part: (3, m, K).
         dx = mv_x - ego_x[:, None]
-        gap = np.abs(dx) - ((length[0] + length[i]) / 2)[:, None]
+        gap = np.abs(dx) - ((length[0] + other_length) / 2)[:, None]
         ahead = dx > 0.0
         ahead_or_alongside = ahead | (gap < 0.0)
         if self.braking_margin:  # the ego must still be able to brake to the speed of an MV ahead
@@ -235,7 +263,23 @@ class SafetySupervisor:
         conflict = ((overlap[:, None] & ahead_or_alongside) | entering[:, None]) & too_close
         conflict = conflict.reshape(N_ACTIONS, len(near), len(self._k))
         unsafe = off_road | conflict.any(axis=(1, 2))
-        return Judgement(unsafe, off_road, conflict, near, mv_vy, snapshot.names)
+        return Judgement(unsafe, off_road, conflict, near, mv_vy, names)
+
+    @staticmethod
+    def _off_road_past_lane_ends(road, front: np.ndarray, ego_y: np.ndarray, half: float) -> np.ndarray:
+        """(9,) off-road per action where lanes end: once the ego's front (per longitudinal
+        part, (3, K)) is past a lane's end, the edge on that side is the next lane line."""
+        low = np.full(front.shape, -road.shoulder)
+        high = np.full(front.shape, road.width + road.shoulder)
+        for end in road.lane_ends:
+            if end.lane == 0:
+                low = np.where(front >= end.x, road.lane_width, low)
+            else:
+                high = np.where(front >= end.x, road.width - road.lane_width, high)
+        off = ((ego_y[:, None] - half < low) | (ego_y[:, None] + half > high)).any(
+            axis=2
+        )  # (3 lateral, 3 longitudinal)
+        return off.reshape(N_ACTIONS)
 
     # --- decisions ---------------------------------------------------------------------
 
@@ -260,6 +304,15 @@ class SafetySupervisor:
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
         return _rules(j.unsafe, j.off_road)[1].copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _walls(road) -> tuple[tuple[float, float, float, float, str], ...]:
+    """The walls across ending lanes, as standing vehicles: x, y, length, width, name."""
+    return tuple(
+        (*map(float, row), f"end of lane {end.lane}")
+        for row, end in zip(lane_end_obstacles(road), road.lane_ends, strict=True)
+    )
 
 
 def replacements(j: Judgement) -> np.ndarray:

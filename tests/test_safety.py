@@ -139,3 +139,45 @@ def test_actions_are_numbered_lateral_part_first():
     # judge() builds its (9, m, K) conflicts as (3 lateral, 3 longitudinal, m, K)
     lateral, longitudinal = zip(*(split(a) for a in range(N_ACTIONS)), strict=True)
     assert [3 * lat + lon for lat, lon in zip(lateral, longitudinal, strict=True)] == list(range(N_ACTIONS))
+
+
+LANE_DROP = """
+schema = 2
+name = "hand-made-drop"
+[road]
+length = 400.0
+lanes = 2
+lane_width = 3.5
+lane_ends = [{{ lane = 0, x = 200.0 }}]
+[ego]
+lane = {lane}
+x = {x}
+speed = 10.0
+"""
+
+
+def lane_drop(write_scenario, lane, x):
+    env = mixed_traffic.parallel_env(write_scenario(LANE_DROP.format(lane=lane, x=x), "drop.toml"))
+    env.reset(seed=0)
+    return SafetySupervisor.from_scenario(env.scenario), env.snapshot()
+
+
+@pytest.mark.parametrize("x, off_road", [(120.0, False), (195.0, True), (260.0, True)])
+def test_past_a_lane_drop_the_edge_is_the_next_lane_line(write_scenario, x, off_road):
+    # In the left lane; the right lane ends at 200 m. Moving right for 0.7 s (1.26 m) is
+    # on the road far before the end, and off it once the ego's front can pass the end.
+    supervisor, snapshot = lane_drop(write_scenario, lane=1, x=x)
+    verdict = supervisor.check(action_index(RIGHT, HOLD), snapshot)
+    assert verdict.unsafe is off_road
+    assert verdict.reason == ("off-road" if off_road else None)
+    assert not supervisor.check(action_index(KEEP, HOLD), snapshot).unsafe
+
+
+def test_the_wall_across_an_ending_lane_is_a_standing_obstacle(write_scenario):
+    # In the ending lane at 10 m/s: 25 m before the wall holding is unsafe (the gap must
+    # stay d_s + 10^2 / (2 a) = 43 m), 100 m before it is not.
+    supervisor, snapshot = lane_drop(write_scenario, lane=0, x=200.0 - 25.0)
+    verdict = supervisor.check(action_index(KEEP, HOLD), snapshot)
+    assert verdict.unsafe and verdict.reason == "following" and verdict.mv == "end of lane 0"
+    supervisor, snapshot = lane_drop(write_scenario, lane=0, x=200.0 - 100.0)
+    assert not supervisor.check(action_index(KEEP, HOLD), snapshot).unsafe
