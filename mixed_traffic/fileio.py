@@ -19,6 +19,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], s
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # what open() would have given, not mkstemp's owner-only 0600
         with os.fdopen(fd, "wb") as handle:
             write(handle)
             handle.flush()
@@ -33,3 +34,9 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], s
 def atomic_write_text(path: str | os.PathLike, text: str, sync: bool = True) -> None:
     """Write ``text`` (UTF-8) atomically; see :func:`atomic_write`."""
     atomic_write(path, lambda handle: handle.write(text.encode("utf-8")), sync=sync)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -9,7 +9,9 @@ At each decision, for a :class:`~mixed_traffic.env.snapshot.TrafficSnapshot`:
 2. **Project** the MVs and the ego, for each of the 9 actions, over ``t_pred`` with Euler
    steps of ``dt``: ``v_x += a_x dt; x += v_x dt; y += v_y dt`` (speeds never below 0).
 3. **Label** an action unsafe if at some projected instant the ego and an MV share a lane
-   with a longitudinal gap (bumper to bumper) below ``d_s``, or the ego leaves the road.
+   with a longitudinal gap (bumper to bumper) below ``d_s``, or the ego leaves the road
+   (past a lane drop's end the edge is the next lane line, and the wall across the ending
+   lane is checked like a standing vehicle).
    We read "share a lane" as the paper's own start requires (SPEC §3) and count only the
    conflicts the ego can avoid: an MV ahead of or alongside the ego, or an MV in a lane
    the ego is moving into. A follower in the ego's own lane is not the ego's to avoid (braking for
