@@ -91,6 +91,7 @@ def evaluate(
     if track not in TRACKS:
         raise SuiteError(f"unknown track {track!r}; tracks: {', '.join(TRACKS)}")
     started = time.perf_counter()
+    commit = git_commit()  # of the code that runs: read before a long run, not after it
     with Executor(submission, workers, limits, ray_address) as executor:
         if track == "deployment":
             body = _deployment(executor, suite, scenarios, episodes, progress)
@@ -104,7 +105,7 @@ def evaluate(
         "complete": full,
         "narrowed": None if full else {"scenarios": scenarios or None, "episodes": episodes},
         "package_version": mixed_traffic.__version__,
-        "commit": git_commit(),
+        "commit": commit,
         "submission": submission.describe(),
         **body,
     }

@@ -105,3 +105,17 @@ def test_a_corrupted_checkpoint_fails_the_submission_not_the_harness(submissions
     (folder / "submission.toml").write_text(toml)
     with pytest.raises(SubmissionError, match="CheckpointError: checkpoint .*model.pt is truncated or corrupted"):
         run(submissions, "broken-weights", tiny_suite, episodes=2)
+
+
+def test_results_carry_the_commit_the_run_started_at(submissions, tiny_suite, monkeypatch):
+    import mixed_traffic.benchmark.runner as runner
+
+    head = {"commit": "started-at"}
+    monkeypatch.setattr(runner, "git_commit", lambda: head["commit"])
+
+    def progress(done, total):  # somebody commits while the evaluation runs
+        head["commit"] = "committed-during-the-run"
+
+    results, _ = run(submissions, "steady", tiny_suite, episodes=3, progress=progress)
+    assert head["commit"] == "committed-during-the-run"
+    assert results["commit"] == "started-at"
