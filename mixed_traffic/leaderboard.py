@@ -170,9 +170,12 @@ def escape(text) -> str:
     return html.escape(str(text), quote=True)
 
 
-def stored_results(root: str | Path, names: list[str] | None = None) -> list[Path]:
-    """The results files under ``root/results`` (of ``names`` only, if given), both tracks."""
+def stored_results(root: str | Path, names: list[str] | None = None, track: str | None = None) -> list[Path]:
+    """The results files under ``root/results`` (of ``names`` only, if given), of both tracks
+    or of ``track`` ("deployment": ``NAME.json``, "training": ``NAME.training.json``)."""
     paths = [p for p in sorted((Path(root) / "results").glob("*.json")) if not is_timing(p)]
+    if track is not None:
+        paths = [p for p in paths if p.name.endswith(".training.json") == (track == "training")]
     if names:
         wanted = set(names)
         paths = [p for p in paths if p.name.removesuffix(".json").removesuffix(".training") in wanted]
@@ -181,7 +184,8 @@ def stored_results(root: str | Path, names: list[str] | None = None) -> list[Pat
         if missing:
             from mixed_traffic.benchmark import SubmissionError
 
-            raise SubmissionError(f"no stored results for {', '.join(sorted(missing))} in {Path(root) / 'results'}")
+            kind = f"{track} results" if track else "results"
+            raise SubmissionError(f"no stored {kind} for {', '.join(sorted(missing))} in {Path(root) / 'results'}")
     return paths
 
 

@@ -4,7 +4,7 @@ from leaderboard_fixtures import write_board
 
 from mixed_traffic.benchmark import RANKING_RULE, evaluate, get_suite, load_submission, write_results
 from mixed_traffic.cli import main
-from mixed_traffic.leaderboard import build, load_board, verify_one
+from mixed_traffic.leaderboard import build, load_board, stored_results, verify_one
 
 ENTRIES = [("careful", 0, 100.0), ("fast", 3, 900.0), ("also-careful", 0, 300.0), ("quick-look", 0, 5000.0, False)]
 
@@ -39,6 +39,18 @@ def test_verify_reproduces_stored_results_and_catches_a_changed_one(tmp_path):
     write_results(path, results)
     assert "episode_records.return[1]" in verify_one(path, tmp_path)
     assert main(["leaderboard", "verify", "cruise", "--root", str(tmp_path), "--workers", "1", "--no-progress"]) == 2
+
+
+def test_verify_takes_one_track(tmp_path, capsys):
+    (tmp_path / "results").mkdir()
+    for name in ("a.json", "a.training.json", "a.timing.json", "b.json"):
+        (tmp_path / "results" / name).write_text("{}")
+    names = lambda paths: [p.name for p in paths]  # noqa: E731
+    assert names(stored_results(tmp_path)) == ["a.json", "a.training.json", "b.json"]
+    assert names(stored_results(tmp_path, track="deployment")) == ["a.json", "b.json"]
+    assert names(stored_results(tmp_path, ["a"], track="training")) == ["a.training.json"]
+    assert main(["leaderboard", "verify", "b", "--track", "training", "--root", str(tmp_path)]) == 2
+    assert "no stored training results for b" in capsys.readouterr().err
 
 
 def test_build_survives_an_unreadable_results_file(tmp_path):

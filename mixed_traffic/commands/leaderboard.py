@@ -25,11 +25,11 @@ def cmd_verify(args) -> int:
     from mixed_traffic.leaderboard import stored_results, verify_one
 
     try:
-        paths = stored_results(args.root, args.names)
+        paths = stored_results(args.root, args.names, args.track)
     except SubmissionError as error:
         raise CommandError(str(error)) from None
     if not paths:
-        raise CommandError(f"no results to verify in {args.root}/results")
+        raise CommandError(f"no {args.track + ' ' if args.track else ''}results to verify in {args.root}/results")
     failed = 0
     for path in paths:
         bar = tqdm(desc=path.stem, unit="episode", dynamic_ncols=True, disable=args.no_progress, file=sys.stderr)
@@ -59,6 +59,11 @@ def register(subparsers) -> None:
     v = commands.add_parser("verify", help="re-evaluate submissions; fail where stored results differ")
     v.add_argument("names", nargs="*", help="submission names (default: every stored result)")
     v.add_argument("--root", default="leaderboard", help="the leaderboard folder (default: leaderboard)")
+    v.add_argument(
+        "--track",
+        choices=("deployment", "training"),
+        help="only this track's results (default: both; the training track retrains, as long as a reproduction)",
+    )
     v.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
     v.add_argument("--no-progress", action="store_true", help="no progress bar")
     v.set_defaults(func=cmd_verify)
