@@ -177,19 +177,17 @@ class SafetySupervisor:
         x0, v0, y0, half = float(x[0]), float(v[0]), float(y[0]), float(width[0]) / 2
         # Off-road per lateral part: the ego moves sideways monotonically, so its extreme
         # positions over the horizon are at the first or the last instant (right, keep, left).
-        low, high = -road.shoulder, road.width + road.shoulder
-        crossing = False  # the ego's front may pass a lane's end within the horizon
-        for end in road.lane_ends:  # past a lane's end the edge on that side is the next lane line
-            front = x0 + float(length[0]) / 2
-            if front >= end.x:
-                low, high = (road.lane_width, high) if end.lane == 0 else (low, road.width - road.lane_width)
-            elif front + (v0 + a * self._horizon) * self._horizon >= end.x:
-                crossing = True
+        front = x0 + float(length[0]) / 2
+        low, high = road_edges(road, front)
+        # the ego's front may pass a lane's end within the horizon: then the edges per instant
+        crossing = bool(road.lane_ends) and any(
+            front < end.x <= front + (v0 + a * self._horizon) * self._horizon for end in road.lane_ends
+        )
         first, last = self._dy_first_last
         off = (
-            y0 + last[0] - half < low or y0 + first[0] + half > high,
-            y0 - half < low or y0 + half > high,
-            y0 + first[2] - half < low or y0 + last[2] + half > high,
+            bool(y0 + last[0] - half < low or y0 + first[0] + half > high),
+            bool(y0 - half < low or y0 + half > high),
+            bool(y0 + first[2] - half < low or y0 + last[2] + half > high),
         )
         off_road = _OFF_ROAD[off]
         # Only MVs that could come within d_s over the horizon matter (plain floats: most
@@ -207,7 +205,7 @@ class SafetySupervisor:
         near = [m for m in range(len(xs) - 1) if within_reach(xs[m + 1], vs[m + 1])]
         # A lane drop within reach: the wall across the ending lane stands there like a
         # stopped vehicle, and beyond it the road's edge is the next lane line.
-        walls = [wall for wall in _walls(road) if within_reach(wall[0], 0.0)] if road.lane_ends else []
+        walls = [wall for wall in _walls(road) if within_reach(wall[0], 0.0)]
         near = np.array(near, dtype=np.intp)
         mv_vy = np.zeros(len(xs) - 1)
         names = snapshot.names
@@ -223,19 +221,17 @@ class SafetySupervisor:
         # The others at constant speed: (m, K).
         i = near + 1
         other_x, other_v, other_y, other_length, other_width = x[i], np.maximum(v[i], 0.0), y[i], length[i], width[i]
-        if crossing:
-            off_road = self._off_road_past_lane_ends(road, ego_x + float(length[0]) / 2, ego_y, half)
-        if walls:
-            rows = np.array([w[:4] for w in walls])
-            near = np.concatenate((near, len(xs) - 1 + np.arange(len(walls))))
-            near_vy = np.concatenate((near_vy, np.zeros(len(walls))))
-            other_x, other_y = np.concatenate((other_x, rows[:, 0])), np.concatenate((other_y, rows[:, 1]))
-            other_length, other_width = (
-                np.concatenate((other_length, rows[:, 2])),
-                np.concatenate((other_width, rows[:, 3])),
+        if crossing:  # per action: (3 lateral, 1, K) against the edges per longitudinal part (3, K)
+            low, high = road_edges(road, ego_x + float(length[0]) / 2)
+            off_road = ((ego_y[:, None] - half < low) | (ego_y[:, None] + half > high)).any(axis=2).reshape(N_ACTIONS)
+        if walls:  # after the MVs, as standing vehicles: speed and lateral speed 0
+            columns = np.array([(*wall[:4], 0.0, 0.0) for wall in walls]).T
+            ours = (other_x, other_y, other_length, other_width, other_v, near_vy)
+            other_x, other_y, other_length, other_width, other_v, near_vy = (
+                np.concatenate(pair) for pair in zip(ours, columns, strict=True)
             )
-            other_v = np.concatenate((other_v, np.zeros(len(walls))))
-            names = names + tuple(w[4] for w in walls)
+            near = np.concatenate((near, len(xs) - 1 + np.arange(len(walls))))
+            names = names + tuple(wall[4] for wall in walls)
         mv_v = other_v[:, None]
         mv_x = other_x[:, None] + mv_v * self._kdt
         mv_y = other_y[:, None] + near_vy[:, None] * self._kdt
@@ -267,22 +263,6 @@ class SafetySupervisor:
         unsafe = off_road | conflict.any(axis=(1, 2))
         return Judgement(unsafe, off_road, conflict, near, mv_vy, names)
 
-    @staticmethod
-    def _off_road_past_lane_ends(road, front: np.ndarray, ego_y: np.ndarray, half: float) -> np.ndarray:
-        """(9,) off-road per action where lanes end: once the ego's front (per longitudinal
-        part, (3, K)) is past a lane's end, the edge on that side is the next lane line."""
-        low = np.full(front.shape, -road.shoulder)
-        high = np.full(front.shape, road.width + road.shoulder)
-        for end in road.lane_ends:
-            if end.lane == 0:
-                low = np.where(front >= end.x, road.lane_width, low)
-            else:
-                high = np.where(front >= end.x, road.width - road.lane_width, high)
-        off = ((ego_y[:, None] - half < low) | (ego_y[:, None] + half > high)).any(
-            axis=2
-        )  # (3 lateral, 3 longitudinal)
-        return off.reshape(N_ACTIONS)
-
     # --- decisions ---------------------------------------------------------------------
 
     def safe_actions(self, snapshot: TrafficSnapshot) -> np.ndarray:
@@ -306,6 +286,18 @@ class SafetySupervisor:
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
         return _rules(j.unsafe, j.off_road)[1].copy()
+
+
+def road_edges(road, front):
+    """(low, high) [m]: the y of the road's edges where the ego's front is at ``front`` [m]
+    (a float, or an array for one edge each): past a lane's end, the next lane line."""
+    low, high = -road.shoulder, road.width + road.shoulder
+    for end in road.lane_ends:
+        if end.lane == 0:
+            low = np.where(front >= end.x, road.lane_width, low)
+        else:
+            high = np.where(front >= end.x, road.width - road.lane_width, high)
+    return low, high
 
 
 @functools.lru_cache(maxsize=64)
