@@ -304,10 +304,7 @@ class Run:
         try:
             with torch_threads(cfg.threads):
                 while self.loop["epochs_done"] < cfg.epochs:
-                    if self.envs is None:
-                        self._one_epoch(bar)
-                    else:
-                        self._one_round(bar)
+                    self._one_round(bar)
         finally:
             if bar is not None:
                 bar.close()
@@ -316,36 +313,26 @@ class Run:
                 self.envs = None
         return self._finish()
 
-    def _one_epoch(self, bar) -> None:
-        cfg, loop = self.config, self.loop
-        epoch = loop["epochs_done"]
-        started, cpu_started = time.perf_counter(), time.process_time()
-        self.learner.begin_epoch(epoch)
-        seed = train_seed(cfg.seed, epoch)
-        record = {"epoch": epoch, "seed": seed, **play_episode(self.env, self.learner, seed, True)}
-        record.update(self.learner.epoch_stats())
-        record.setdefault("interventions", 0)
-        self._close_epochs([record], started, cpu_started, bar)
-
     def _one_round(self, bar) -> None:
-        """num_envs epochs at once (fewer in the last round), one per sub-env."""
+        """num_envs epochs (fewer in the last round): one on the env, or one per sub-env."""
         cfg, loop = self.config, self.loop
         epochs = range(loop["epochs_done"], min(loop["epochs_done"] + cfg.num_envs, cfg.epochs))
         started, cpu_started = time.perf_counter(), time.process_time()
-        for i, epoch in enumerate(epochs):
-            self.learner.begin_epoch(epoch, env_index=i)
+        # which sub-env, for learners that play several (one env: no env_index, as any learner takes)
+        per_env = [{"env_index": i} if self.envs is not None else {} for i in range(len(epochs))]
+        for epoch, env in zip(epochs, per_env, strict=True):
+            self.learner.begin_epoch(epoch, **env)
         seeds = [train_seed(cfg.seed, epoch) for epoch in epochs]
+        if self.envs is None:
+            results = [play_episode(self.env, self.learner, seeds[0], True)]
+        else:
+            results = play_round(self.envs, self.learner, seeds)
         records = []
-        results = play_round(self.envs, self.learner, seeds)
-        for i, (epoch, seed, result) in enumerate(zip(epochs, seeds, results, strict=True)):
-            record = {"epoch": epoch, "seed": seed, **result, **self.learner.epoch_stats(env_index=i)}
+        for epoch, seed, result, env in zip(epochs, seeds, results, per_env, strict=True):
+            record = {"epoch": epoch, "seed": seed, **result, **self.learner.epoch_stats(**env)}
             record.setdefault("interventions", 0)
             records.append(record)
-        self._close_epochs(records, started, cpu_started, bar)
-
-    def _close_epochs(self, records: list[dict], started: float, cpu_started: float, bar) -> None:
-        """Evaluate if due, time, count, append the records, checkpoint if due, show progress."""
-        cfg, loop = self.config, self.loop
+        # Evaluate if due, time, count, append the records, checkpoint if due, show progress.
         last = records[-1]["epoch"]
         evals = self.evaluate(last) if (last + 1) % cfg.eval_every == 0 or last + 1 == cfg.epochs else []
         seconds = time.perf_counter() - started

@@ -107,7 +107,7 @@ def test_resume_continues_the_epoch_count_and_keeps_every_record(tmp_path, short
 @pytest.mark.parametrize("num_envs", [1, 3])
 def test_a_run_killed_after_its_last_checkpoint_replays_the_epochs_since(tmp_path, short, monkeypatch, num_envs):
     folder = tmp_path / "run"
-    play = "_one_epoch" if num_envs == 1 else "_one_round"  # one epoch, or a round of num_envs epochs
+    play = "_one_round"  # one epoch, or a round of num_envs epochs
     played = getattr(Run, play)
 
     def killed_at_epoch_9(self, bar):
@@ -204,9 +204,9 @@ def test_training_runs_on_one_torch_thread_and_restores_the_count(tmp_path, shor
     import mixed_traffic.training as training
 
     seen = []
-    one_epoch = training.Run._one_epoch
+    one_epoch = training.Run._one_round
     monkeypatch.setattr(
-        training.Run, "_one_epoch", lambda self, bar: (seen.append(torch.get_num_threads()), one_epoch(self, bar))
+        training.Run, "_one_round", lambda self, bar: (seen.append(torch.get_num_threads()), one_epoch(self, bar))
     )
     before = torch.get_num_threads()
     torch.set_num_threads(2)
