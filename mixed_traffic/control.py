@@ -2,7 +2,8 @@
 
 A command is ``(v_y, a_x)``: a lateral speed in m/s (positive to the left) and a
 longitudinal acceleration in m/s^2. :class:`LowLevelController` runs the loops of every
-vehicle of a world at once, once per physics step, on (n,) arrays.
+vehicle of a world once per physics step, vehicle by vehicle on plain floats (as the
+world's tyre update does; see :mod:`mixed_traffic.world.world` for why).
 
 - **Longitudinal**: a speed reference integrates ``a_x``; the throttle is the
   feed-forward ``a_x`` plus a PI correction towards the reference.
@@ -17,38 +18,12 @@ So a lane change is: ``v_y = +-1.8`` until the vehicle is in the new lane, then
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from mixed_traffic.numeric import clip
 from mixed_traffic.world.world import World
 
 MIN_STEER_SPEED = 0.5  # [m/s] below this the bicycle inversion uses this speed
-
-
-class PID:
-    """PID loops on (n,) error arrays, with a clamped integral (anti-windup).
-
-    A term whose gain is 0 is not computed (its integral stays 0): these loops run at
-    every physics step, where each numpy call on a few vehicles costs more than its sums.
-    """
-
-    def __init__(self, n: int, kp: float, ki: float = 0.0, kd: float = 0.0, integral_limit: float = 1.0):
-        self.kp, self.ki, self.kd, self.integral_limit = kp, ki, kd, integral_limit
-        self.integral = np.zeros(n)
-        self.previous: np.ndarray | None = None
-
-    def __call__(self, error: np.ndarray, dt: float) -> np.ndarray:
-        out = self.kp * error
-        if self.ki:
-            self.integral = clip(self.integral + error * dt, -self.integral_limit, self.integral_limit)
-            out = out + self.ki * self.integral
-        if self.kd:
-            if self.previous is not None:
-                out = out + self.kd * ((error - self.previous) / dt)
-            self.previous = error
-        return out
 
 
 @dataclass(frozen=True)
@@ -60,46 +35,59 @@ class ControlGains:
     heading_kd: float = 0.05
     max_heading: float = 0.35  # [rad] the steepest heading a lane change asks for
     max_speed_error: float = 2.0  # [m/s] the speed reference stays this close (anti-windup)
+    integral_limit: float = 1.0  # [m/s * s] the speed loop's integral stays within this
 
 
 class LowLevelController:
-    """Turns every vehicle's ``(v_y, a_x)`` command into the world's ``steer`` and ``throttle``."""
+    """Turns every vehicle's ``(v_y, a_x)`` command into the world's ``steer`` and ``throttle``.
+
+    Per vehicle: a PI loop on speed (its integral clamped: anti-windup) and a PD loop on
+    heading (no derivative at the very first step, which has no previous error).
+    """
 
     def __init__(self, world: World, gains: ControlGains = ControlGains()):
         self.world = world
         self.gains = gains
-        n = world.n_vehicles
-        self.speed_pid = PID(n, gains.speed_kp, gains.speed_ki)
-        self.heading_pid = PID(n, gains.heading_kp, kd=gains.heading_kd)
-        self.speed_reference = world.state().speed.copy()  # (n,) [m/s]
+        self.speed_reference = list(world.kinematics().speed)  # [m/s]
+        self.speed_integral = [0.0] * world.n_vehicles  # of the speed error [m/s * s]
+        self.heading_error: list[float] | None = None  # the previous step's [rad], for the D term
 
     def add_vehicle(self, speed: float) -> None:
         """Grow the loops by one vehicle (the world's newest), starting at ``speed`` [m/s]."""
-        for pid in (self.speed_pid, self.heading_pid):
-            pid.integral = np.append(pid.integral, 0.0)
-            if pid.previous is not None:
-                pid.previous = np.append(pid.previous, 0.0)
-        self.speed_reference = np.append(self.speed_reference, speed)
+        self.speed_reference.append(speed)
+        self.speed_integral.append(0.0)
+        if self.heading_error is not None:
+            self.heading_error.append(0.0)
 
-    def lateral_speed_target(self, y: np.ndarray, v_y: np.ndarray) -> np.ndarray:
-        """[m/s] the commanded lateral speed, or lane keeping's where ``v_y`` is 0."""
-        road = self.world.road
-        lane = clip(np.floor(y / road.lane_width), 0, road.n_lanes - 1)  # road.lane_of, as floats
-        centre = (lane + 0.5) * road.lane_width  # road.lane_center
-        return np.where(v_y != 0.0, v_y, self.gains.lane_keep_gain * (centre - y))
-
-    def apply(self, v_y: np.ndarray, a_x: np.ndarray, dt: float) -> None:
-        world, gains, spec = self.world, self.gains, self.world.spec_arrays
-        state = world.state()
-        speed = state.speed
-        # Longitudinal: follow a speed reference that integrates the commanded a_x.
-        ref = clip(self.speed_reference, speed - gains.max_speed_error, speed + gains.max_speed_error)
-        accel = a_x + self.speed_pid(ref - speed, dt)
-        self.speed_reference = clip(ref + a_x * dt, 0.0, spec.max_speed)
-        world.throttle = clip(accel / np.where(accel >= 0.0, spec.accel_max, spec.brake_max), -1.0, 1.0)
-        # Lateral: desired lateral speed -> desired heading -> yaw rate -> steering angle.
-        steer_speed = np.maximum(speed, MIN_STEER_SPEED)
-        heading_target = np.arctan2(self.lateral_speed_target(state.y, v_y), steer_speed)
-        heading_target = clip(heading_target, -gains.max_heading, gains.max_heading)
-        yaw_rate = self.heading_pid(heading_target - state.heading, dt)
-        world.steer = np.arctan(yaw_rate * spec.wheelbase / steer_speed)
+    def apply(self, v_y, a_x, dt: float) -> None:
+        """Set every vehicle's steering and throttle from its command; ``v_y``, ``a_x``: one float each."""
+        world, g = self.world, self.gains
+        lane_width, top_lane = world.road.lane_width, world.road.n_lanes - 1
+        max_error, limit, kp, ki = g.max_speed_error, g.integral_limit, g.speed_kp, g.speed_ki
+        keep_gain, max_heading, heading_kp, heading_kd = g.lane_keep_gain, g.max_heading, g.heading_kp, g.heading_kd
+        k = world.kinematics()
+        first = self.heading_error is None
+        previous = k.speed if first else self.heading_error  # (unused at the first step)
+        references, integrals, errors, steers, throttles = [], [], [], [], []
+        for spec, vy_cmd, ax, ref, integral, prev, speed, y, heading in zip(
+            world.specs, v_y, a_x, self.speed_reference, self.speed_integral, previous, k.speed, k.y, k.heading
+        ):
+            # Longitudinal: follow a speed reference that integrates the commanded a_x.
+            ref = min(max(ref, speed - max_error), speed + max_error)
+            error = ref - speed
+            integral = min(max(integral + error * dt, -limit), limit)
+            accel = ax + (kp * error + ki * integral)
+            references.append(min(max(ref + ax * dt, 0.0), spec.max_speed))
+            integrals.append(integral)
+            throttles.append(min(max(accel / (spec.accel_max if accel >= 0.0 else spec.brake_max), -1.0), 1.0))
+            # Lateral: desired lateral speed -> desired heading -> yaw rate -> steering angle.
+            if vy_cmd == 0.0:  # lane keeping: back to the centre of the lane the vehicle is in
+                lane = min(max(math.floor(y / lane_width), 0), top_lane)
+                vy_cmd = keep_gain * ((lane + 0.5) * lane_width - y)
+            steer_speed = max(speed, MIN_STEER_SPEED)
+            error = min(max(math.atan2(vy_cmd, steer_speed), -max_heading), max_heading) - heading
+            yaw_rate = heading_kp * error if first else heading_kp * error + heading_kd * ((error - prev) / dt)
+            errors.append(error)
+            steers.append(math.atan(yaw_rate * spec.wheelbase / steer_speed))
+        self.speed_reference, self.speed_integral, self.heading_error = references, integrals, errors
+        world.steer, world.throttle = steers, throttles

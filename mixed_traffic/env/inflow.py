@@ -57,9 +57,13 @@ class InflowQueue:
     def __init__(self, arrivals: list[Arrival]):
         self.pending = sorted(arrivals, key=lambda a: a.time)
 
+    def due(self, time: float) -> bool:
+        """Whether an arrival's time has come (it may still wait for its lane to clear)."""
+        return bool(self.pending) and self.pending[0].time <= time
+
     def admit(self, time: float, state, road, length: float) -> list[Arrival]:
         """The arrivals that enter now (at most one per lane); ``length`` [m] is theirs."""
-        if not self.pending or self.pending[0].time > time:
+        if not self.due(time):
             return []
         in_lane = occupancy(state.y, state.width, road)  # (n, lanes)
         admitted, waiting_lanes = [], set()

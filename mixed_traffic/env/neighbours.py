@@ -9,6 +9,7 @@ approaches it is blocked and has a lane change to decide.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,11 +21,13 @@ END_LENGTH = 0.2  # [m] the end of a lane, as an obstacle: a thin standing block
 
 @dataclass(frozen=True)
 class Neighbours:
-    front: np.ndarray  # (n, n_lanes) index of the nearest vehicle ahead in each lane, -1 if none
-    front_gap: np.ndarray  # (n, n_lanes) [m] its gap, inf if none
-    rear: np.ndarray  # (n, n_lanes) nearest vehicle behind, -1 if none
-    rear_gap: np.ndarray  # (n, n_lanes) [m]
-    lane: np.ndarray  # (n,) the lane each vehicle's centre is in
+    """Lists, row i for vehicle i: ``front[i][k]`` is vehicle i's leader in lane k."""
+
+    front: list[list[int]]  # (n, n_lanes) index of the nearest vehicle ahead in each lane, -1 if none
+    front_gap: list[list[float]]  # (n, n_lanes) [m] its gap, inf if none
+    rear: list[list[int]]  # (n, n_lanes) nearest vehicle behind, -1 if none
+    rear_gap: list[list[float]]  # (n, n_lanes) [m]
+    lane: list[int]  # (n,) the lane each vehicle's centre is in
 
 
 def occupancy(y: np.ndarray, width: np.ndarray, road: Road) -> np.ndarray:
@@ -45,51 +48,58 @@ def lane_end_obstacles(road: Road) -> np.ndarray:
     ).reshape(-1, 4)
 
 
-def find_neighbours(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:
+def find_neighbours(x, y, length, width, road: Road, obstacles=()) -> Neighbours:
     """Nearest vehicle ahead and behind each vehicle in every lane, in O(n log n).
 
-    ``x, y, length, width``: (n,) arrays. Ties in x are broken by index, so every pair
-    is ordered one way; of several at the same x behind a vehicle, the nearest is the one
-    of lowest index. ``obstacles``: (m, 4) rows of x, y, length, width (such as
-    :func:`lane_end_obstacles`); they are found as neighbours, with indices n..n+m-1
-    (their speed is 0), but have no row of their own.
+    ``x, y, length, width``: one float per vehicle (lists or arrays). Ties in x are broken
+    by index, so every pair is ordered one way; of several at the same x behind a
+    vehicle, the nearest is the one of lowest index. ``obstacles``: rows of x, y, length,
+    width (such as :func:`lane_end_obstacles`); they are found as neighbours, with
+    indices n..n+m-1 (their speed is 0), but have no row of their own.
 
-    How: one sort by x gives every vehicle its rank; each lane's occupants, listed by
-    (lane, rank), form one sorted array of keys ``lane * N + rank``. A vehicle's leader in
-    a lane is the occupant just after its own key there, its follower the one just before
-    (:func:`find_neighbours_all_pairs` is the brute-force reference it is tested against).
+    How: one sort by x; a sweep from the back keeps, for every lane, the last occupant
+    passed (each vehicle's follower there), a sweep from the front the next one (its
+    leader): O(n x lanes) after the sort. :func:`find_neighbours_all_pairs` is the
+    brute-force reference it is tested against.
     """
     n_vehicles = len(x)
-    if obstacles is not None and len(obstacles):
-        x, y, length, width = (np.concatenate([v, obstacles[:, k]]) for k, v in enumerate((x, y, length, width)))
-    n = len(x)
-    order = x.argsort(kind="stable")  # (n,) by x, ties by index
-    rank = order.argsort()  # (n,) each vehicle's place in that order
-    sorted_x = x[order]
-    occupied = occupancy(y, width, road)  # (n, lanes)
-    # Occupants by (lane, rank), then a sentinel beyond every key so that lookups stay in bounds.
-    member_lane, member_rank = np.nonzero(occupied[order].T)
-    keys = np.concatenate((member_lane * n + member_rank, [road.n_lanes * n]))  # (members + 1,) ascending
-    member_lane = np.concatenate((member_lane, [-1]))
-    member = np.concatenate((order[member_rank], [-1]))  # vehicle index of each occupant
-    member_rank = np.concatenate((member_rank, [0]))
+    x, y, length, width = list(x), list(y), list(length), list(width)
+    for row in obstacles:
+        for column, value in zip((x, y, length, width), row):
+            column.append(float(value))
+    lanes = range(road.n_lanes)
+    edges = [k * road.lane_width for k in range(road.n_lanes + 1)]
+    occupied = [  # the lanes each footprint overlaps
+        [k for k in lanes if y_i + w_i / 2 > edges[k] and y_i - w_i / 2 < edges[k + 1]] for y_i, w_i in zip(y, width)
+    ]
+    order = sorted(range(len(x)), key=x.__getitem__)  # stable: ties by index
+    no_one = [-1] * road.n_lanes
+    rear, nearest = [no_one] * n_vehicles, list(no_one)
+    for i in order:  # from the back
+        if i < n_vehicles:
+            rear[i] = list(nearest)
+        for k in occupied[i]:
+            j = nearest[k]
+            if j < 0 or x[j] != x[i]:  # of a run at one x the first, lowest index, stays nearest
+                nearest[k] = i
+    front, nearest = [no_one] * n_vehicles, list(no_one)
+    for i in reversed(order):  # from the front
+        if i < n_vehicles:
+            front[i] = list(nearest)
+        for k in occupied[i]:
+            nearest[k] = i
 
-    lanes = np.arange(road.n_lanes)
-    lane_keys = lanes * n  # the first key of each lane
-    before = keys.searchsorted(lane_keys + rank[:n_vehicles, None])  # (n_vehicles, lanes): occupants ranked below
-    front_pos = before + occupied[:n_vehicles]  # a vehicle in the lane skips itself
-    rear_pos = before - 1  # -1: the sentinel, in no lane
-    # Behind, at one x, the lowest index is nearest: the first occupant of that x in the lane.
-    rear_x_first = sorted_x.searchsorted(sorted_x[member_rank[rear_pos]])  # its rank
-    rear_pos = np.where(member_lane[rear_pos] == lanes, keys.searchsorted(lane_keys + rear_x_first), -1)
+    def gaps(i: int, others: list[int]) -> list[float]:  # bumper to bumper along x
+        return [abs(x[j] - x[i]) - (length[i] + length[j]) / 2 if j >= 0 else math.inf for j in others]
 
-    # Both neighbours in every lane at once: (n_vehicles, 2 * lanes), ahead then behind.
-    pos = np.concatenate((front_pos, rear_pos), axis=1)
-    found = member_lane[pos] == np.concatenate((lanes, lanes))
-    j = np.where(found, member[pos], -1)
-    gap = np.where(found, np.abs(x[j] - x[:n_vehicles, None]) - (length[:n_vehicles, None] + length[j]) / 2, np.inf)
-    k = road.n_lanes
-    return Neighbours(j[:, :k], gap[:, :k], j[:, k:], gap[:, k:], road.lane_of(y[:n_vehicles]))
+    top = road.n_lanes - 1
+    return Neighbours(
+        front,
+        [gaps(i, front[i]) for i in range(n_vehicles)],
+        rear,
+        [gaps(i, rear[i]) for i in range(n_vehicles)],
+        [min(max(math.floor(y[i] / road.lane_width), 0), top) for i in range(n_vehicles)],  # road.lane_of
+    )
 
 
 def find_neighbours_all_pairs(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:

@@ -33,7 +33,6 @@ import numpy as np
 
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, SIDES, MVObs
 from mixed_traffic.env.neighbours import Neighbours
-from mixed_traffic.numeric import clip
 from mixed_traffic.world.road import Road
 
 EGO_OBS_SIZE = 12
@@ -52,22 +51,21 @@ def observed_lanes(ego_lane: int, n_lanes: int) -> tuple[int, int | None]:
     return right, right + 1
 
 
-def ego_observation(state, nb: Neighbours, road: Road, sensing_range: float, steer: float, throttle: float):
-    # Plain floats: twelve numbers cost less one by one in Python than as numpy calls.
-    speed = state.speed
-    ego_speed = float(speed[EGO])
-    right, left = observed_lanes(int(nb.lane[EGO]), road.n_lanes)
+def ego_observation(speed, y: float, nb: Neighbours, road: Road, sensing_range: float, steer: float, throttle: float):
+    """The 12 indicators; ``speed``: every vehicle's speed, then the obstacles' (0), as floats."""
+    ego_speed = speed[EGO]
+    right, left = observed_lanes(nb.lane[EGO], road.n_lanes)
     obs = [0.0] * EGO_OBS_SIZE
     ahead_behind = ((0, nb.front[EGO], nb.front_gap[EGO], 1.0), (4, nb.rear[EGO], nb.rear_gap[EGO], -1.0))
     for offset, who, gaps, sign in ahead_behind:
         for slot, lane in ((0, right), (1, left)):
-            j = -1 if lane is None else int(who[lane])
+            j = -1 if lane is None else who[lane]
             if j < 0 or gaps[lane] > sensing_range:
                 obs[offset + 2 * slot] = sign
             else:
-                obs[offset + 2 * slot] = sign * float(gaps[lane]) / sensing_range
-                obs[offset + 2 * slot + 1] = (float(speed[j]) - ego_speed) / REL_SPEED_SCALE
-    obs[8] = 2.0 * float(state.y[EGO]) / road.width - 1.0
+                obs[offset + 2 * slot] = sign * gaps[lane] / sensing_range
+                obs[offset + 2 * slot + 1] = (speed[j] - ego_speed) / REL_SPEED_SCALE
+    obs[8] = 2.0 * y / road.width - 1.0
     obs[9] = 2.0 * ego_speed / SPEED_SCALE - 1.0
     obs[10] = steer
     obs[11] = throttle
@@ -86,54 +84,37 @@ def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray,
     return low, high
 
 
-# The five neighbours an MV sees, in MVObs order: (lane step, behind?, gap column, speed column).
-_SLOTS = ((0, False, MVObs.LEADER_GAP, MVObs.LEADER_SPEED),) + tuple(
-    slot
-    for step, _, rear_gap, rear_speed, front_gap, front_speed in SIDES.values()
-    for slot in ((step, True, rear_gap, rear_speed), (step, False, front_gap, front_speed))
-)
-_SLOT_STEP = np.array([s[0] for s in _SLOTS])
-_SLOT_BEHIND = np.array([s[1] for s in _SLOTS])
-_SLOT_GAP = [int(s[2]) for s in _SLOTS]
-_SLOT_SPEED = [int(s[3]) for s in _SLOTS]
-_SLOT_EXISTS = [int(exists) for _, exists, *_ in SIDES.values()]  # each side's rear slot: 1, 3
+_SIDE_STEPS = tuple(step for step, *_ in SIDES.values())  # lane steps of the sides, in MVObs order
 
 
-def mv_observations(state, nb: Neighbours, road: Road, sensing_range: float, best_speed: np.ndarray, bounds):
+def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: float, best_speed, bounds):
     """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs).
 
-    The five neighbours of every MV are gathered at once, as (n_mv, 5) arrays in the
-    order of ``_SLOTS``: a few numpy calls whatever the traffic.
+    ``speed``: every vehicle's speed, then the obstacles' (0); ``y``, ``x``: the
+    vehicles'; ``best_speed``: the MVs'. Rows are built as lists of floats, one MV at a
+    time, then clipped to ``bounds`` (from :func:`mv_observation_bounds`) in one numpy call.
     """
-    n = len(state.x)
-    speed = state.speed
-    lane = nb.lane[1:]
-    n_lanes = road.n_lanes
-    obs = np.empty((n - 1, MV_OBS_SIZE), dtype=np.float64)
-    obs[:, MVObs.SPEED] = speed[1:n]
-    obs[:, MVObs.BEST_SPEED] = best_speed
-    obs[:, MVObs.LANE] = lane
-    obs[:, MVObs.LANE_OFFSET] = state.y[1:n] - road.lane_center(lane)
+    n_lanes, lane_width = road.n_lanes, road.lane_width
+    lane_ends = [road.lane_end(k) for k in range(n_lanes)]  # inf where a lane runs on
 
-    side = lane[:, None] + _SLOT_STEP  # (n_mv, 5)
-    valid = (side >= 0) & (side < n_lanes)
-    side = clip(side, 0, n_lanes - 1)
-    if road.lane_ends:  # a lane seen to end within sensing range is no lane to change to
-        lane_end = np.array([road.lane_end(k) for k in range(n_lanes)])
-        valid &= lane_end[side] - state.x[1:n, None] > sensing_range
-        valid[:, 0] = True  # the own lane's leader is seen whatever lies ahead
-    # Neighbours and gaps of all lanes side by side: ahead in columns 0..L-1, behind in L..2L-1.
-    column = side + n_lanes * _SLOT_BEHIND
-    who = np.concatenate((nb.front[1:], nb.rear[1:]), axis=1)
-    gaps = np.concatenate((nb.front_gap[1:], nb.rear_gap[1:]), axis=1)
-    rows = np.arange(n - 1)[:, None]
-    j = who[rows, column]
-    g = gaps[rows, column]
-    present = (j >= 0) & (g < sensing_range)  # nobody: (sensing range, best speed)
-    seen_gap = np.where(present, g, sensing_range)
-    seen_speed = np.where(present, speed[np.maximum(j, 0)], best_speed[:, None])
-    obs[:, _SLOT_GAP] = np.where(valid, seen_gap, 0.0)  # a side lane that is not there reads as zeros
-    obs[:, _SLOT_SPEED] = np.where(valid, seen_speed, 0.0)
-    obs[:, _SLOT_EXISTS] = valid[:, 1::2]
-    low, high = bounds  # from mv_observation_bounds(road, sensing_range)
-    return clip(obs, low, high).astype(np.float32)
+    def seen(j: int, gap: float, v_b: float) -> tuple[float, float]:  # nobody: (sensing range, best speed)
+        return (gap, speed[j]) if j >= 0 and gap < sensing_range else (sensing_range, v_b)
+
+    rows = []
+    for i, v_b in enumerate(best_speed, start=1):
+        lane = nb.lane[i]
+        front, front_gap, rear, rear_gap = nb.front[i], nb.front_gap[i], nb.rear[i], nb.rear_gap[i]
+        row = [speed[i], v_b, lane, y[i] - (lane + 0.5) * lane_width]  # road.lane_center
+        row += seen(front[lane], front_gap[lane], v_b)
+        for step in _SIDE_STEPS:  # a side lane that is not there, or seen to end, reads as zeros
+            side = lane + step
+            if 0 <= side < n_lanes and lane_ends[side] - x[i] > sensing_range:
+                row.append(1.0)
+                row += seen(rear[side], rear_gap[side], v_b)
+                row += seen(front[side], front_gap[side], v_b)
+            else:
+                row += (0.0, 0.0, 0.0, 0.0, 0.0)
+        rows.append(row)
+    low, high = bounds
+    obs = np.array(rows, dtype=np.float64).reshape(-1, MV_OBS_SIZE)
+    return np.minimum(np.maximum(obs, low), high).astype(np.float32)

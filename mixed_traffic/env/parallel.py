@@ -89,7 +89,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self._observation_spaces = {a: ego_space if a == EGO else mv_space for a in self.possible_agents}
         self._action_spaces = {a: spaces.Discrete(act.N_ACTIONS) for a in self.possible_agents}
         self._renderer = None
-        self._last = None  # what the renderer shows: (state, infos)
+        self._last = None  # as of the last reset or step: (infos, names, MV observations, time)
         self.np_random, _ = seeding.np_random()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -120,16 +120,18 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 policy.reset()
         self._names = [EGO] + [mv.name for mv in s.mvs]  # the agent of each world vehicle, in world order
         self._drivers = [None] + [mv.driver for mv in s.mvs]  # each MV's regret parameters
-        self._best_speed = np.array([mv.best_speed for mv in s.mvs], dtype=float)
+        self._best_speed = [mv.best_speed for mv in s.mvs]
         for mv in s.mvs:
             self._set_driver(mv.name, mv.driver)
-        self._obstacles = lane_end_obstacles(s.road)
-        self._obstacle_speed = np.zeros(len(self._obstacles))  # [m/s] lane ends stand still
+        self._obstacles = lane_end_obstacles(s.road).tolist()  # rows of x, y, length, width
+        self._obstacle_speed = [0.0] * len(self._obstacles)  # [m/s] lane ends stand still
+        self._lengths = [s.vehicle.length] * len(starts)  # [m] every vehicle's
+        self._widths = [s.vehicle.width] * len(starts)
         self._inflow = InflowQueue(schedule(s, self.np_random))
         self.agents = list(self._names)
         self.decisions = 0
-        self._crashed = np.zeros(len(starts), dtype=bool)
-        observations, _, infos = self._observe(contacts=[], lateral=np.full(len(starts), act.KEEP))
+        self._crashed = [False] * len(starts)
+        observations, _, infos = self._observe(contacts=[], lateral=[act.KEEP] * len(starts))
         return observations, infos
 
     def _set_driver(self, name: str, driver) -> None:
@@ -140,15 +142,19 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
     def _admit_inflow(self) -> int:
         """Put the vehicles whose time has come on the road; return how many entered."""
-        s = self.scenario
-        arrivals = self._inflow.admit(self.decisions * s.decision_period, self.world.state(), s.road, s.vehicle.length)
+        s, now = self.scenario, self.decisions * self.scenario.decision_period
+        if not self._inflow.due(now):  # most decisions: no need to read the state as arrays
+            return 0
+        arrivals = self._inflow.admit(now, self.world.state(), s.road, s.vehicle.length)
         for a in arrivals:
             self.world.add_vehicle(s.vehicle, a.x, float(s.road.lane_center(a.lane)), a.speed)
             self.controller.add_vehicle(a.speed)
             self._names.append(a.name)
             self._drivers.append(a.driver)
-            self._best_speed = np.append(self._best_speed, a.best_speed)
-            self._crashed = np.append(self._crashed, False)
+            self._best_speed.append(a.best_speed)
+            self._crashed.append(False)
+            self._lengths.append(s.vehicle.length)
+            self._widths.append(s.vehicle.width)
             self._set_driver(a.name, a.driver)
             self.agents.append(a.name)
         return len(arrivals)
@@ -165,16 +171,15 @@ class MixedTrafficParallelEnv(ParallelEnv):
             raise RuntimeError("the episode has ended (env.agents is empty); call reset() before step()")
         lateral, longitudinal = self._check_actions(actions)
         s = self.scenario
-        v_y = (lateral - 1) * s.lateral_speed
-        a_x = (longitudinal - 1) * s.acceleration
+        v_y = [(k - 1) * s.lateral_speed for k in lateral]
+        a_x = [(k - 1) * s.acceleration for k in longitudinal]
         contacts = []
         for _ in range(s.decision_steps):
             self.controller.apply(v_y, a_x, s.dt)
             contacts.extend(self.world.step(s.dt))
         self.decisions += 1
         entered = self._admit_inflow()
-        if entered:
-            lateral = np.append(lateral, np.full(entered, act.KEEP))
+        lateral += [act.KEEP] * entered
         observations, rewards, infos = self._observe(contacts, lateral)
         ego_info = infos[EGO]
         ego_done = any(ego_info[END_INFO_KEYS[reason]] for reason in s.terminate_on)
@@ -182,7 +187,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         over = ego_done or out_of_time
         terminations = {EGO: ego_done}
         truncations = {EGO: out_of_time}
-        for name, crashed in zip(self._names[1:], self._crashed[1:].tolist(), strict=True):
+        for name, crashed in zip(self._names[1:], self._crashed[1:], strict=True):
             terminations[name] = crashed and over
             truncations[name] = over and not crashed
         if over:
@@ -191,7 +196,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _check_actions(self, actions: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    def _check_actions(self, actions: dict[str, int]) -> tuple[list[int], list[int]]:
         """(lateral, longitudinal) parts of every vehicle's action, after checking them."""
         missing = [a for a in self.agents if a not in actions]
         if missing:
@@ -206,18 +211,16 @@ class MixedTrafficParallelEnv(ParallelEnv):
             a = actions[name]
             if not _is_int(a) or not 0 <= a < act.N_ACTIONS:
                 raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
-        indices = np.fromiter((actions[name] for name in self._names), dtype=np.int64)
-        return np.divmod(indices, 3)
+        indices = [int(actions[name]) for name in self._names]
+        return [a // 3 for a in indices], [a % 3 for a in indices]
 
     # --- reading the world -------------------------------------------------------------
 
-    def _observe(self, contacts, lateral):
+    def _observe(self, contacts, lateral: list[int]):
         s, road = self.scenario, self.scenario.road
-        state = self.world.state()
-        nb = find_neighbours(state.x, state.y, state.length, state.width, road, self._obstacles)
-        seen = state  # what drivers see: the ends of lanes too, as standing obstacles after the vehicles
-        if len(self._obstacles):
-            seen = state._replace(speed=np.concatenate((state.speed, self._obstacle_speed)))
+        k = self.world.kinematics()
+        nb = find_neighbours(k.x, k.y, self._lengths, self._widths, road, self._obstacles)
+        seen_speed = k.speed + self._obstacle_speed  # what drivers see: lane ends too, standing, after the vehicles
         names = self._names
         hit_by = [[] for _ in names]
         off_road = [False] * len(names)
@@ -228,26 +231,24 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 hit_by[c.a].append(names[c.b])
                 hit_by[c.b].append(names[c.a])
         if contacts:
-            self._crashed |= np.array(off_road) | np.array([bool(h) for h in hit_by])
+            self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by)]
 
-        observations = {
-            EGO: observe.ego_observation(
-                seen, nb, road, s.ego_sensing_range, self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
-            )
-        }
-        mv_obs = observe.mv_observations(seen, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds)
+        steer, throttle = self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
+        observations = {EGO: observe.ego_observation(seen_speed, k.y[0], nb, road, s.ego_sensing_range, steer, throttle)}
+        mv_obs = observe.mv_observations(
+            seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds
+        )
         observations.update(zip(names[1:], mv_obs, strict=True))
 
         # The ego's reward, from its lane's leader.
-        speed = state.speed.tolist()
-        lanes = nb.lane.tolist()
+        speed, lanes = k.speed, nb.lane
         lane = lanes[0]
-        front = int(nb.front[0, lane])
-        front_gap = float(nb.front_gap[0, lane]) if front >= 0 else math.inf
-        rel_speed = float(seen.speed[front]) - speed[0] if front >= 0 else 0.0
+        front = nb.front[0][lane]
+        front_gap = nb.front_gap[0][lane] if front >= 0 else math.inf
+        rel_speed = seen_speed[front] - speed[0] if front >= 0 else 0.0
         if front_gap > s.ego_sensing_range:
             front_gap, rel_speed = math.inf, 0.0
-        ego_x, ego_y = float(state.x[0]), float(state.y[0])
+        ego_x, ego_y = k.x[0], k.y[0]
         lane_offset = ego_y - (lane + 0.5) * road.lane_width  # road.lane_center
         collision = bool(hit_by[0])
         parts = reward_parts(collision or off_road[0], speed[0], lane_offset, front_gap, rel_speed, s.reward)
@@ -256,7 +257,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
         mv_infos = {}
         sensing_range = s.mv_sensing_range
-        decisions = [LATERAL_NAMES[k] for k in lateral.tolist()]
+        decisions = [LATERAL_NAMES[k] for k in lateral]
         policies = self.mv_policies
         rows = mv_obs.tolist()  # plain floats: cheaper to read one by one than numpy rows
         for i, name in enumerate(names[1:], start=1):
@@ -291,16 +292,20 @@ class MixedTrafficParallelEnv(ParallelEnv):
             }
         }
         infos.update(mv_infos)
-        self._last = (state, infos)
-        self._snapshot = TrafficSnapshot(
-            tuple(names), road, state.x, state.y, state.speed, state.vy, state.length, state.width, mv_obs, time
-        )
+        self._last = (infos, tuple(names), mv_obs, time)  # what render() and snapshot() read, as of now
+        self._snapshot = None  # built when asked for
         return observations, rewards, infos
 
     def snapshot(self) -> TrafficSnapshot:
         """The traffic as of the last reset or step (positions, speeds, the MVs' views)."""
         if self._last is None:
             raise RuntimeError("call reset() before snapshot()")
+        if self._snapshot is None:
+            _, names, mv_obs, time = self._last
+            state = self.world.state()
+            self._snapshot = TrafficSnapshot(
+                names, self.scenario.road, state.x, state.y, state.speed, state.vy, state.length, state.width, mv_obs, time
+            )
         return self._snapshot
 
     # --- rendering ---------------------------------------------------------------------
@@ -314,7 +319,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
             from mixed_traffic.env.render import Renderer
 
             self._renderer = Renderer(self.scenario, self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self.world, self._last[1], self._names)
+        return self._renderer.draw(self.world, self._last[0], self._names)
 
     def close(self):
         if self._renderer is not None:

@@ -1,8 +1,8 @@
 """Vehicle bodies: pymunk boxes with ideal-ish tyres and bicycle steering.
 
 Every vehicle has two inputs, ``steer`` (front-wheel angle) and ``throttle`` in [-1, 1].
-Before every physics step :func:`tyre_update` turns them into velocities and forces for
-all vehicles at once:
+Before every physics step :func:`tyre_update` turns them into a vehicle's velocity and
+force:
 
 - the tyres remove sideways slip, up to what friction allows (so a hard knock can
   still push a car sideways);
@@ -13,12 +13,10 @@ all vehicles at once:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+import math
+from dataclasses import dataclass
 
-import numpy as np
 import pymunk
-
-from mixed_traffic.numeric import clip
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -36,50 +34,36 @@ class VehicleSpec:
     max_speed: float = 40.0  # [m/s]
 
 
-class SpecArrays:
-    """The fields of many VehicleSpecs as (n,) arrays: ``specs.length[i]`` is vehicle i's.
-
-    Also the few derived arrays the tyre update needs at every step (computed once here,
-    not once a step: on a few vehicles a numpy call costs more than its arithmetic).
-    """
-
-    def __init__(self, specs: list[VehicleSpec]):
-        for f in fields(VehicleSpec):
-            setattr(self, f.name, np.array([getattr(s, f.name) for s in specs], dtype=float))
-        self.friction_accel = self.tyre_friction * GRAVITY  # [m/s^2] the most sideways grip can give
-        self.min_steer = -self.max_steer  # [rad]
-
-
 def make_body(spec: VehicleSpec, x: float, y: float, speed: float, heading: float):
     """A dynamic pymunk body with a box shape, moving at ``speed`` along ``heading``."""
     body = pymunk.Body(spec.mass, pymunk.moment_for_box(spec.mass, (spec.length, spec.width)))
     body.position = (x, y)
     body.angle = heading
-    body.velocity = (speed * np.cos(heading), speed * np.sin(heading))
+    body.velocity = (speed * math.cos(heading), speed * math.sin(heading))
     shape = pymunk.Poly.create_box(body, (spec.length, spec.width))
     shape.friction = 0.5
     shape.elasticity = 0.0
     return body, shape
 
 
-def tyre_update(cos_h, sin_h, v_long, vx, vy, steer, throttle, specs: SpecArrays, dt: float):
-    """This step's velocity, yaw rate and force for every vehicle; all arguments (n,).
+def tyre_update(spec: VehicleSpec, cos_h, sin_h, v_long, vx, vy, steer, throttle, dt: float):
+    """One vehicle's velocity, yaw rate and force for this step, from floats.
 
-    ``cos_h, sin_h``: of the headings; ``v_long``: the speed along the heading (the world
+    ``cos_h, sin_h``: of its heading; ``v_long``: its speed along the heading (the world
     has them from reading its state). Returns ``(vx, vy, yaw_rate, fx, fy)`` in the world frame.
     """
     v_lat = vy * cos_h - vx * sin_h
     # Tyres: cancel sideways slip, as far as friction allows in one step.
-    max_slip_change = specs.friction_accel * dt
-    v_lat = v_lat - clip(v_lat, -max_slip_change, max_slip_change)
+    max_slip_change = spec.tyre_friction * GRAVITY * dt
+    v_lat = v_lat - min(max(v_lat, -max_slip_change), max_slip_change)
     # Engine and brakes: never reverse, never beyond the top speed.
-    throttle = clip(throttle, -1.0, 1.0)
-    accel = throttle * np.where(throttle >= 0.0, specs.accel_max, specs.brake_max)
-    v_long_ahead = np.maximum(v_long, 0.0)
-    accel = clip(accel, -v_long_ahead / dt, (specs.max_speed - v_long) / dt)
+    throttle = min(max(throttle, -1.0), 1.0)
+    accel = throttle * (spec.accel_max if throttle >= 0.0 else spec.brake_max)
+    v_long_ahead = max(v_long, 0.0)
+    accel = min(max(accel, -v_long_ahead / dt), (spec.max_speed - v_long) / dt)
     # Steering: a kinematic bicycle.
-    yaw_rate = v_long_ahead * np.tan(clip(steer, specs.min_steer, specs.max_steer)) / specs.wheelbase
-    force = specs.mass * accel
+    yaw_rate = v_long_ahead * math.tan(min(max(steer, -spec.max_steer), spec.max_steer)) / spec.wheelbase
+    force = spec.mass * accel
     return (
         v_long_ahead * cos_h - v_lat * sin_h,
         v_long_ahead * sin_h + v_lat * cos_h,

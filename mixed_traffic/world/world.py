@@ -1,10 +1,19 @@
 """The pymunk world: a road with solid edges and the vehicles on it.
 
 It knows nothing of agents, drivers or rewards. Vehicles are referred to by their index,
-in the order they were added. Every vehicle's inputs are the arrays :attr:`World.steer`
-and :attr:`World.throttle`; its state is read, for all vehicles at once, with
-:meth:`World.state` (pymunk's batch API, so the cost barely grows with traffic).
-Contact callbacks only record events; :meth:`World.step` returns them.
+in the order they were added. Every vehicle's inputs are the lists :attr:`World.steer`
+and :attr:`World.throttle`; its state is read for all vehicles at once through pymunk's
+batch API (one C call), as lists of floats (:meth:`World.kinematics`, what the env's
+per-decision code reads) or as numpy arrays (:meth:`World.state`, for analysis). Contact
+callbacks only record events; :meth:`World.step` returns them.
+
+Why lists and a loop over vehicles rather than numpy: with the few vehicles of a
+scenario, a numpy call costs 0.5-1 us whatever the size of its arrays, while the
+arithmetic of one vehicle's tyres is a few dozen float operations at about 30 ns each;
+a loop over vehicles in plain Python is faster up to well beyond 20 vehicles, and its
+cost per vehicle stays the same from 3 to 100 (``benchmarks/scaling.py``). Its
+transcendental functions are ``math``'s (the platform's C library), not numpy's SIMD
+ones, whose last bits differ between CPUs with and without AVX-512.
 
 A fresh ``pymunk.Space`` is built for every world: pymunk caches contact impulses, so a
 rebuilt space is what makes an episode replay exactly.
@@ -13,6 +22,7 @@ rebuilt space is what makes an episode replay exactly.
 from __future__ import annotations
 
 import gc
+import math
 import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -20,10 +30,10 @@ from typing import NamedTuple
 import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
-from pymunk.batch import BodyFields, Buffer, get_space_bodies, set_space_bodies
+from pymunk.batch import BodyFields
 
 from mixed_traffic.world.road import Road
-from mixed_traffic.world.vehicle import SpecArrays, VehicleSpec, make_body, tyre_update
+from mixed_traffic.world.vehicle import VehicleSpec, make_body, tyre_update
 
 VEHICLE = 1  # pymunk collision types
 EDGE = 2
@@ -46,12 +56,21 @@ class Contact:
         return self.b is None
 
 
-class VehicleState(NamedTuple):
-    """Every vehicle's kinematic state, as (n,) arrays.
+class Kinematics(NamedTuple):
+    """Every vehicle's kinematic state as lists of floats: index i is vehicle i."""
 
-    A NamedTuple rather than a frozen dataclass: it is built at every physics step, and
-    builds four times faster.
-    """
+    x: list[float]  # [m]
+    y: list[float]  # [m]
+    heading: list[float]  # [rad]
+    vx: list[float]  # [m/s] world frame
+    vy: list[float]  # [m/s] world frame, the lateral speed
+    speed: list[float]  # [m/s] along the heading
+    cos_h: list[float]  # of the heading
+    sin_h: list[float]
+
+
+class VehicleState(NamedTuple):
+    """Every vehicle's kinematic state and size as (n,) numpy arrays (:meth:`World.state`)."""
 
     x: np.ndarray  # [m]
     y: np.ndarray  # [m]
@@ -64,8 +83,10 @@ class VehicleState(NamedTuple):
 
 
 _spaces: weakref.WeakSet[pymunk.Space] = weakref.WeakSet()  # every space not yet freed, dead or alive
-_COLLECT_AT_LEAST = 16  # spaces; see _collect_dead_spaces
+_COLLECT_AT_LEAST = 64  # spaces; see _collect_dead_spaces
 _collect_at = _COLLECT_AT_LEAST
+_GET = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")  # pymunk's batch iterators
+_SET = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
 
 
 def _collect_dead_spaces() -> None:
@@ -75,8 +96,9 @@ def _collect_dead_spaces() -> None:
     world is freed only by a full collection, which Python runs by its count of objects: it
     does not see the native memory behind them (about 330 kB a dropped dense-highway world
     after 30 steps: chipmunk's contact buffers, pools and spatial index). Resident memory
-    grew 5 kB a reset over 4,000 resets; a full collection takes about 12 ms (a reset 6 ms),
-    so one every 16 or more worlds, not every reset.
+    grew 5 kB a reset over 4,000 resets. A full collection takes about 12 ms in a small
+    process (more beside torch), against 0.2-2 ms for a reset: one every 64 or more worlds,
+    not every reset (at 16, it was 6% of a paper-two-lane decision with random actions).
     """
     global _collect_at
     if len(_spaces) >= _collect_at:
@@ -84,24 +106,42 @@ def _collect_dead_spaces() -> None:
         _collect_at = max(_COLLECT_AT_LEAST, 2 * len(_spaces))
 
 
-class _FreedBuffer(Buffer):
-    """A ``pymunk.batch.Buffer`` whose C arrays are freed with it.
+class _Batch:
+    """What pymunk's batch API reads into or writes from, as cffi structs freed with this object.
 
-    pymunk 7.4's Buffer allocates a float and an int array in C and never frees them: a
-    World leaked about 1.8 kB a reset with 25 vehicles (the arrays a state read grows,
-    plus 160 B a Buffer), measured with ``mallinfo2`` over 3,000 worlds.
+    (pymunk 7.4's ``pymunk.batch.Buffer`` allocates its C arrays and never frees them: a
+    World leaked about 1.8 kB a reset with 25 vehicles, measured with ``mallinfo2``; and
+    its helpers allocate a struct at every call.) Reading appends to C-owned arrays that
+    grow as needed; writing reads ``size`` floats from :attr:`values`.
     """
 
-    def __init__(self) -> None:  # not Buffer's: it allocates the arrays with no way to free them
-        self._float_arr = ffi.gc(lib.pmFloatArrayNew(0), lib.pmFloatArrayFree)
-        self._int_arr = ffi.gc(lib.pmIntArrayNew(0), lib.pmIntArrayFree)
-        self._float_buf = self._int_buf = None
+    def __init__(self, fields: BodyFields, size: int = 0):
+        self.floats = ffi.gc(lib.pmFloatArrayNew(0), lib.pmFloatArrayFree)
+        self.ints = ffi.gc(lib.pmIntArrayNew(0), lib.pmIntArrayFree)
+        self.data = ffi.new("pmBatchedData *")
+        self.data.fields = fields.value
+        self.data.intArray = self.ints
+        self.data.floatArray = self.floats
+        if size:  # a write: pymunk reads the floats from our own array
+            self.values = ffi.new("cpFloat[]", size)
+            self.writes = ffi.new("pmFloatArray *")
+            self.writes.arr, self.writes.max, self.writes.num = self.values, size, size
+            self.data.floatArray = self.writes
 
-    def set_float_buf(self, buffer) -> None:
-        # The float array then points at the caller's memory, which it must not free: a
-        # plain struct (freed with its Python object, not what it points at) replaces it.
-        self._float_arr = ffi.new("pmFloatArray *")
-        super().set_float_buf(buffer)
+    def read(self, space: pymunk.Space) -> list[float]:
+        self.floats.num = self.ints.num = 0
+        lib.cpSpaceEachBody(space._space, _GET, self.data)
+        return ffi.unpack(self.floats.arr, self.floats.num)
+
+    def read_ints(self, space: pymunk.Space) -> list[int]:
+        self.floats.num = self.ints.num = 0
+        lib.cpSpaceEachBody(space._space, _GET, self.data)
+        return ffi.unpack(self.ints.arr, self.ints.num)
+
+    def write(self, space: pymunk.Space, values: list[float]) -> None:
+        self.values[0 : len(values)] = values
+        self.writes.num = 0  # pymunk's setter reads from the start, counting up
+        lib.cpSpaceEachBody(space._space, _SET, self.data)
 
 
 class World:
@@ -112,19 +152,18 @@ class World:
         _spaces.add(self.space)
         self.space.gravity = (0.0, 0.0)
         self.specs: list[VehicleSpec] = []
-        self.steer = np.zeros(0)  # (n,) [rad] front-wheel angles
-        self.throttle = np.zeros(0)  # (n,) in [-1, 1]; negative brakes
+        self.steer: list[float] = []  # [rad] each vehicle's front-wheel angle
+        self.throttle: list[float] = []  # in [-1, 1]; negative brakes
         self.steps = 0
         self._bodies: list[pymunk.Body] = []
         self._index_of: dict[pymunk.Shape, int] = {}
         self._contacts: list[Contact] = []
-        self._state: VehicleState | None = None
-        self._cos_sin: tuple[np.ndarray, np.ndarray] | None = None  # of the headings, with the state
-        self._spec_arrays: SpecArrays | None = None  # built on demand, see spec_arrays
-        self._rows: np.ndarray | None = None  # (n,) each vehicle's row in pymunk's body order
-        self._commands = np.zeros((0, 5))  # (bodies, 5) what set_space_bodies writes, pymunk's order
-        self._tyre_out = np.zeros((0, 5))  # (n, 5) the tyre update, vehicle order
-        self._read, self._write = _FreedBuffer(), _FreedBuffer()
+        self._kinematics: Kinematics | None = None  # read once a step, when first asked for
+        self._state: VehicleState | None = None  # the same as arrays, when asked for
+        self._sizes: np.ndarray | None = None  # (2, n) every vehicle's length and width
+        self._records: list[int] | None = None  # each vehicle's first float in pymunk's body order
+        self._read = _Batch(_READ)
+        self._write: _Batch | None = None  # sized by the number of bodies, in _learn_native_order
         self._add_edges()
         self.space.on_collision(VEHICLE, VEHICLE, begin=self._on_vehicles)
         self.space.on_collision(VEHICLE, EDGE, begin=self._on_edge)
@@ -152,13 +191,6 @@ class World:
         self.space.add(edge)
 
     @property
-    def spec_arrays(self) -> SpecArrays:
-        """Every vehicle's spec as (n,) arrays."""
-        if self._spec_arrays is None:
-            self._spec_arrays = SpecArrays(self.specs)
-        return self._spec_arrays
-
-    @property
     def n_vehicles(self) -> int:
         return len(self.specs)
 
@@ -171,10 +203,9 @@ class World:
         self._index_of[shape] = index
         self._bodies.append(body)
         self.specs.append(spec)
-        self._spec_arrays = None  # rebuilt when next asked for: not once per vehicle added
-        self.steer = np.append(self.steer, 0.0)
-        self.throttle = np.append(self.throttle, 0.0)
-        self._state = self._rows = None
+        self.steer.append(0.0)
+        self.throttle.append(0.0)
+        self._kinematics = self._state = self._records = self._sizes = None
         return index
 
     def _on_vehicles(self, arbiter: pymunk.Arbiter, space, data) -> None:
@@ -185,20 +216,30 @@ class World:
         shape = next(s for s in arbiter.shapes if s.collision_type == VEHICLE)
         self._contacts.append(Contact(self._index_of[shape], None, self.steps))
 
-    def state(self) -> VehicleState:
-        """The state now (read once per step, then cached)."""
-        if self._state is None:
-            if self._rows is None:
+    def kinematics(self) -> Kinematics:
+        """The state now as lists of floats (read once per step, then cached)."""
+        if self._kinematics is None:
+            if self._records is None:
                 self._learn_native_order()
-            self._read.clear()
-            get_space_bodies(self.space, _READ, self._read)
-            records = np.frombuffer(self._read.float_buf(), dtype=np.float64).reshape(-1, 5)
-            heading, x, y, vx, vy = records[self._rows].T  # a copy: pymunk reuses its buffer
-            cos_h, sin_h = np.cos(heading), np.sin(heading)
-            speed = vx * cos_h + vy * sin_h
-            sa = self.spec_arrays
-            self._state = VehicleState(x, y, heading, vx, vy, speed, sa.length, sa.width)
-            self._cos_sin = cos_h, sin_h
+            records = self._read.read(self.space)  # 5 floats a body, in pymunk's order
+            heading = [records[r] for r in self._records]
+            x = [records[r + 1] for r in self._records]
+            y = [records[r + 2] for r in self._records]
+            vx = [records[r + 3] for r in self._records]
+            vy = [records[r + 4] for r in self._records]
+            cos_h = [math.cos(h) for h in heading]
+            sin_h = [math.sin(h) for h in heading]
+            speed = [a * c + b * s for a, b, c, s in zip(vx, vy, cos_h, sin_h)]
+            self._kinematics = Kinematics(x, y, heading, vx, vy, speed, cos_h, sin_h)
+        return self._kinematics
+
+    def state(self) -> VehicleState:
+        """The state now as (n,) numpy arrays, with every vehicle's length and width."""
+        if self._state is None:
+            if self._sizes is None:  # changes only when a vehicle is added
+                self._sizes = np.array([[s.length for s in self.specs], [s.width for s in self.specs]], dtype=float)
+            rows = np.array(self.kinematics()[:6], dtype=float).reshape(6, -1)  # one call, not six
+            self._state = VehicleState(*rows, *self._sizes)
         return self._state
 
     def _learn_native_order(self) -> None:
@@ -207,28 +248,26 @@ class World:
         pymunk keeps its bodies in one order while none is added or removed (and none
         sleeps: sleeping is off), so this runs again only after :meth:`add_vehicle`.
         """
-        self._read.clear()  # the state's buffer, not a new one
-        get_space_bodies(self.space, BodyFields.BODY_ID, self._read)
-        ids = np.frombuffer(self._read.int_buf(), dtype=np.uint64).tolist()
+        ids = _Batch(BodyFields.BODY_ID).read_ints(self.space)
         row_of = {body_id: row for row, body_id in enumerate(ids)}
-        self._rows = np.array([row_of[body.id] for body in self._bodies], dtype=np.intp)
-        self._commands = np.zeros((len(row_of), 5))  # the static body's record stays zero and is ignored
-        self._write.set_float_buf(self._commands.ravel())  # pymunk reads this array itself: filled in place
-        self._tyre_out = np.zeros((self.n_vehicles, 5))
+        self._records = [5 * row_of[body.id] for body in self._bodies]
+        # The static body's record stays zero and is ignored.
+        self._commands = [0.0] * (5 * len(ids))
+        self._write = _Batch(_WRITE, len(self._commands))
 
     def step(self, dt: float) -> list[Contact]:
         """Advance the physics by ``dt`` seconds; return the contacts that began."""
-        s = self.state()
-        out = self._tyre_out
-        (out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]) = tyre_update(
-            *self._cos_sin, s.speed, s.vx, s.vy, self.steer, self.throttle, self.spec_arrays, dt
-        )
-        self._commands[self._rows] = out
-        set_space_bodies(self.space, _WRITE, self._write)
+        k = self.kinematics()
+        commands = self._commands
+        for r, spec, c, s, v, vx, vy, steer, throttle in zip(
+            self._records, self.specs, k.cos_h, k.sin_h, k.speed, k.vx, k.vy, self.steer, self.throttle
+        ):
+            commands[r : r + 5] = tyre_update(spec, c, s, v, vx, vy, steer, throttle, dt)
+        self._write.write(self.space, commands)
         self._contacts = []
         self.space.step(dt)
         self.steps += 1
-        self._state = None
+        self._kinematics = self._state = None
         return self._contacts
 
     def corners(self, index: int) -> list[tuple[float, float]]:

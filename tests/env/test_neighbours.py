@@ -46,7 +46,7 @@ def test_a_car_changing_lanes_leads_both_lanes_and_a_lane_end_stands_in_its_lane
     y = np.array([1.75, 3.5, 5.25])
     length, width = np.full(3, 4.6), np.full(3, 1.8)
     nb = find_neighbours(x, y, length, width, road, lane_end_obstacles(road))
-    assert nb.front[0].tolist() == [1, 2] and nb.front[2].tolist() == [1, 1]
-    assert nb.front_gap[0, 0] == 20.0 - 4.6
-    assert nb.front[1, 0] == 3 and nb.front[1, 1] == -1  # the lane end (index n) ahead in lane 0 only
-    assert nb.rear[1].tolist() == [0, 2]
+    assert nb.front[0] == [1, 2] and nb.front[2] == [1, 1]
+    assert nb.front_gap[0][0] == 20.0 - 4.6
+    assert nb.front[1] == [3, -1]  # the lane end (index n) ahead in lane 0 only
+    assert nb.rear[1] == [0, 2]
