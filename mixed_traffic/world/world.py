@@ -83,7 +83,7 @@ class VehicleState(NamedTuple):
 
 
 _spaces: weakref.WeakSet[pymunk.Space] = weakref.WeakSet()  # every space not yet freed, dead or alive
-_COLLECT_AT_LEAST = 64  # spaces; see _collect_dead_spaces
+_COLLECT_AT_LEAST = 16  # spaces; see _collect_dead_spaces
 _collect_at = _COLLECT_AT_LEAST
 _GET = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")  # pymunk's batch iterators
 _SET = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
@@ -96,9 +96,9 @@ def _collect_dead_spaces() -> None:
     world is freed only by a full collection, which Python runs by its count of objects: it
     does not see the native memory behind them (about 330 kB a dropped dense-highway world
     after 30 steps: chipmunk's contact buffers, pools and spatial index). Resident memory
-    grew 5 kB a reset over 4,000 resets. A full collection takes about 12 ms in a small
-    process (more beside torch), against 0.2-2 ms for a reset: one every 64 or more worlds,
-    not every reset (at 16, it was 6% of a paper-two-lane decision with random actions).
+    grew 5 kB a reset over 4,000 resets; a full collection takes about 12 ms (a reset 6 ms),
+    so one every 16 or more worlds, not every reset. (One every 64 worlds made resident
+    memory grow 6 kB a reset over 2,000 paper-two-lane resets: not done.)
     """
     global _collect_at
     if len(_spaces) >= _collect_at:
