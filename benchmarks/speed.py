@@ -37,7 +37,7 @@ import json
 import pstats
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -116,14 +116,26 @@ def measure(step: Callable[[], bool], seconds: float, warmup: float, clock: str 
     return n / (now - start), episodes
 
 
+def random_actions(n_actions: int, seed: int = SEED, block: int = 4096) -> Iterator[int]:
+    """Uniform random actions as plain ints, drawn from a seeded generator a block at a time.
+
+    One ``Generator.integers`` call costs about 2 us, as much as a tenth of a decision
+    here: drawing 4,096 at once keeps the random numbers out of what is measured, for
+    mixed-traffic and highway-env alike.
+    """
+    rng = np.random.default_rng(seed)
+    while True:
+        yield from rng.integers(n_actions, size=block).tolist()
+
+
 def ego_env_stepper(scenario: str) -> Callable[[], bool]:
     """One decision of the Gymnasium ego env with a random action, resetting on episode end."""
     env = mixed_traffic.ego_env(scenario)
-    rng = np.random.default_rng(SEED)
+    actions = random_actions(N_ACTIONS)
     env.reset(seed=SEED)
 
     def step():
-        _, _, terminated, truncated, _ = env.step(int(rng.integers(N_ACTIONS)))
+        _, _, terminated, truncated, _ = env.step(next(actions))
         if terminated or truncated:
             env.reset()
             return True
@@ -135,12 +147,12 @@ def ego_env_stepper(scenario: str) -> Callable[[], bool]:
 def parallel_env_stepper(scenario: str) -> Callable[[], bool]:
     """One decision of the PettingZoo env: the ego's random action, the MVs' from their policies."""
     env = mixed_traffic.parallel_env(scenario)
-    rng = np.random.default_rng(SEED)
+    ego_actions = random_actions(N_ACTIONS)
     state = {}
     state["obs"], _ = env.reset(seed=SEED)
 
     def step():
-        actions = env.with_mv_actions(state["obs"], ego=int(rng.integers(N_ACTIONS)))
+        actions = env.with_mv_actions(state["obs"], ego=next(ego_actions))
         state["obs"], *_ = env.step(actions)
         if not env.agents:
             state["obs"], _ = env.reset()
@@ -158,16 +170,17 @@ def supervisor_cost(scenario: str, seconds: float, warmup: float, clock: str = "
 
     env = mixed_traffic.ego_env(scenario)
     supervisor = SafetySupervisor.from_scenario(env.scenario)
-    rng = np.random.default_rng(SEED)
+    proposals = random_actions(N_ACTIONS)
     env.reset(seed=SEED)
     now_fn = CLOCKS[clock]
     spent = {"supervisor": 0.0, "env_step": 0.0}
 
     def step():
+        proposal = next(proposals)
         t0 = now_fn()
         snapshot = env.snapshot()
         judgement = supervisor.judge(snapshot)
-        verdict = supervisor.check(int(rng.integers(N_ACTIONS)), snapshot, judgement)
+        verdict = supervisor.check(proposal, snapshot, judgement)
         supervisor.reachable(snapshot, judgement)
         t1 = now_fn()
         _, _, terminated, truncated, _ = env.step(verdict.replacement)
@@ -227,11 +240,10 @@ def highway_env_stepper(vehicles: int) -> Callable[[], bool]:
     others = [v for v in env.unwrapped.road.vehicles if v not in env.unwrapped.controlled_vehicles]
     unchecked = sum(not v.check_collisions for v in others)
     print(f"  {HIGHWAY_ID} config: {effective}; {len(others)} other vehicles, {unchecked} without collision checks")
-    rng = np.random.default_rng(SEED)
-    n = env.action_space.n
+    actions = random_actions(env.action_space.n)
 
     def step():
-        _, _, terminated, truncated, _ = env.step(int(rng.integers(n)))
+        _, _, terminated, truncated, _ = env.step(next(actions))
         if terminated or truncated:
             env.reset()
             return True

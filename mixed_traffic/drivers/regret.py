@@ -33,6 +33,7 @@ __all__ = [
     "RegretParams",
     "decide",
     "net_advantage",
+    "net_advantage_of_floats",
     "regret_effect",
     "success_probability",
     "probability_weight",
@@ -118,7 +119,7 @@ def net_advantage(v_s, v_c, v_f, v_b, d, params: RegretParams = RegretParams()):
     ``MIN_SPEED`` before dividing. Returns a float for scalar input, else an array.
     """
     if {type(v_s), type(v_c), type(v_f), type(v_b), type(d)} <= _PLAIN_NUMBERS:
-        return _net_advantage_scalar(v_s, v_c, v_f, v_b, d, params)
+        return net_advantage_of_floats(v_s, v_c, v_f, v_b, d, params)
     v_s, v_c, v_f, v_b, d = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (v_s, v_c, v_f, v_b, d)))
     # Would the change succeed, as the driver feels it?
     w = probability_weight(success_probability(v_c, v_f, d, params), params)
@@ -137,8 +138,8 @@ def decide(v_s, v_c, v_f, v_b, d, params: RegretParams = RegretParams()):
     return bool(choice) if choice.ndim == 0 else choice
 
 
-def _net_advantage_scalar(v_s, v_c, v_f, v_b, d, params: RegretParams) -> float:
-    """The same e_ck for plain floats with ``math``: drivers call it once per MV per decision.
+def net_advantage_of_floats(v_s: float, v_c: float, v_f: float, v_b: float, d: float, params: RegretParams) -> float:
+    """:func:`net_advantage` for plain floats, with ``math``: drivers call it once per MV per decision.
 
     It must agree with the array path of :func:`net_advantage` (a test checks both).
     """

@@ -16,7 +16,7 @@ import numpy as np
 from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
 from mixed_traffic.drivers.following import IDMParams, idm_acceleration
 from mixed_traffic.drivers.observation import SIDES, MVObs
-from mixed_traffic.drivers.regret import RegretParams, net_advantage
+from mixed_traffic.drivers.regret import RegretParams, net_advantage_of_floats
 
 LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
 
@@ -75,7 +75,7 @@ def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str
         v_f = float(obs[rear_speed])
         if d >= sensing_range:
             d, v_f = math.inf, v_b
-        advantages[side] = net_advantage(v_s, v_c, v_f, v_b, d, params)
+        advantages[side] = net_advantage_of_floats(v_s, v_c, v_f, v_b, d, params)
     return advantages
 
 
@@ -120,7 +120,7 @@ class RegretDriver:
         return side_advantages(obs, self.params, self.sensing_range)
 
     def act(self, obs: np.ndarray) -> int:
-        obs = np.asarray(obs).tolist()  # plain floats: a list is cheaper to index than a numpy row
+        obs = obs.tolist() if isinstance(obs, np.ndarray) else list(obs)  # plain floats: cheaper to index
         lane = int(round(float(obs[MVObs.LANE])))
         if self.target_lane is None and is_blocked(obs, self.sensing_range):
             advantages = self.lane_change_advantage(obs)
