@@ -3,7 +3,9 @@
 Runs SafeRL (safe-ddqn) training decisions on ``paper-two-lane`` exactly as the training
 loop does (one torch thread), timing each part separately with ``time.perf_counter``, and
 prints microseconds per decision and the supervisor's cost as a fraction of one env step
-(the baselines issue asks for under a fifth).
+(the baselines issue asks for under a fifth). The traffic snapshot the supervisor reads is
+timed on its own: the env builds it only when asked (``env.snapshot()``), so only a
+supervised learner pays for it.
 
     python benchmarks/training_step.py                # ~20 s
     python benchmarks/training_step.py --decisions 5000 --json step.json
@@ -27,7 +29,7 @@ def measure(decisions: int, seed: int = 0) -> dict[str, float]:
     env = mixed_traffic.ego_env("paper-two-lane")
     learner = SafeDDQN(env.scenario, seed=seed)
     learner.begin_epoch(500)  # epsilon half-way: a mix of greedy and random actions
-    totals = dict.fromkeys(("env_step", "supervisor", "act_network", "update", "observe"), 0.0)
+    totals = dict.fromkeys(("env_step", "snapshot", "supervisor", "act_network", "update", "observe"), 0.0)
     observation, _ = env.reset(seed=seed)
     episode = 0
     for n in range(decisions + 300):
@@ -36,7 +38,8 @@ def measure(decisions: int, seed: int = 0) -> dict[str, float]:
         t0 = time.perf_counter()
         proposed = super(SafeDDQN, learner).act(observation, explore=True)
         t1 = time.perf_counter()
-        snapshot = env.snapshot()
+        snapshot = env.snapshot()  # built when asked for: only a supervised learner pays for it
+        t1s = time.perf_counter()
         judgement = learner.supervisor.judge(snapshot)  # what SafeDDQN.act does: judge once, then
         verdict = learner.supervisor.check(proposed, snapshot, judgement)  # the verdict and
         learner.supervisor.reachable(snapshot, judgement)  # the actions the next target may use
@@ -47,7 +50,7 @@ def measure(decisions: int, seed: int = 0) -> dict[str, float]:
         t4 = time.perf_counter()
         learner.update()
         t5 = time.perf_counter()
-        for key, seconds in zip(totals, (t3 - t2, t2 - t1, t1 - t0, t5 - t4, t4 - t3), strict=True):
+        for key, seconds in zip(totals, (t3 - t2, t1s - t1, t2 - t1s, t1 - t0, t5 - t4, t4 - t3), strict=True):
             totals[key] += seconds
         observation = next_observation
         if terminated or truncated:
@@ -56,6 +59,9 @@ def measure(decisions: int, seed: int = 0) -> dict[str, float]:
     per_decision = {key: value / decisions * 1e6 for key, value in totals.items()}
     per_decision["total"] = sum(per_decision.values())
     per_decision["supervisor_over_env_step"] = per_decision["supervisor"] / per_decision["env_step"]
+    per_decision["with_snapshot_over_env_step"] = (per_decision["supervisor"] + per_decision["snapshot"]) / per_decision[
+        "env_step"
+    ]
     return per_decision
 
 
@@ -67,10 +73,11 @@ def main(argv: list[str] | None = None) -> None:
     figures = measure(args.decisions)
     print(f"safe-ddqn training on paper-two-lane, {args.decisions} decisions, one torch thread")
     print(f"{'part':<28}{'us / decision':>14}{'share':>8}")
-    for key in ("env_step", "supervisor", "act_network", "observe", "update"):
+    for key in ("env_step", "snapshot", "supervisor", "act_network", "observe", "update"):
         print(f"{key:<28}{figures[key]:>14.1f}{figures[key] / figures['total']:>8.0%}")
     print(f"{'total':<28}{figures['total']:>14.1f}")
     print(f"supervisor / env step: {figures['supervisor_over_env_step']:.2f} (target: under 0.20)")
+    print(f"supervisor and the snapshot it reads / env step: {figures['with_snapshot_over_env_step']:.2f}")
     print(f"=> {1e6 / figures['total']:.0f} training decisions/s")
     if args.json:
         with open(args.json, "w") as handle:

@@ -149,14 +149,15 @@ class SafetySupervisor:
     def predict_mv_lateral_speeds(self, snapshot: TrafficSnapshot, mvs=None) -> np.ndarray:
         """[m/s] the lateral speed over the horizon of each MV in ``mvs`` (indices among
         the MVs; all by default), from the regret model."""
-        mvs = np.arange(len(snapshot.x) - 1) if mvs is None else mvs
+        mvs = range(len(snapshot.x) - 1) if mvs is None else np.asarray(mvs).tolist()
         predicted = np.zeros(len(mvs))
+        lateral_speeds = snapshot.lateral_speed.tolist()
         for n, m in enumerate(mvs):
-            current = snapshot.lateral_speed[m + 1]
+            current = lateral_speeds[m + 1]
             if abs(current) > CHANGING_SPEED:
-                predicted[n] = np.sign(current) * self.lateral_speed
+                predicted[n] = math.copysign(self.lateral_speed, current)
                 continue
-            obs = snapshot.mv_observations[m]
+            obs = snapshot.mv_observations[m].tolist()  # the float32 values as floats: the same tests, cheaper
             if not is_blocked(obs, self.mv_sensing_range):
                 continue
             advantages = side_advantages(obs, self.params, self.mv_sensing_range)
