@@ -24,13 +24,13 @@ from pathlib import Path
 PARTS = [  # (part, pattern a frame of the stack matches), first match wins
     ("reset (new world, scenario draw)", r"\.reset \(mixed_traffic"),
     ("physics: pymunk Space.step", r"Space\.step \(|pymunk/space\.py"),
-    ("physics: tyre forces (numpy)", r"tyre_update"),
-    ("physics: state read, command write (batch API)", r"World\.(state|step|_learn)|pymunk/batch"),
+    ("physics: tyre forces", r"tyre_update"),
+    ("physics: state read, command write (batch API)", r"World\.(kinematics|state|step|_learn)|_Batch|pymunk/batch"),
     ("low-level control (PID loops)", r"control\.py"),
     ("neighbours", r"neighbours\.py"),
     ("observations (ego and MVs)", r"observe\.py"),
     ("reward", r"reward\.py"),
-    ("info dicts (each MV's e_ck too), snapshot", r"_observe"),
+    ("info dicts (each MV's e_ck too)", r"_observe"),
     ("driver decisions (RegretDriver.act)", r"with_mv_actions|regret_driver|drivers/"),
     ("API: step, action checks, dicts", r"."),
 ]

@@ -59,9 +59,9 @@ def measure(decisions: int, seed: int = 0) -> dict[str, float]:
     per_decision = {key: value / decisions * 1e6 for key, value in totals.items()}
     per_decision["total"] = sum(per_decision.values())
     per_decision["supervisor_over_env_step"] = per_decision["supervisor"] / per_decision["env_step"]
-    per_decision["with_snapshot_over_env_step"] = (per_decision["supervisor"] + per_decision["snapshot"]) / per_decision[
-        "env_step"
-    ]
+    per_decision["with_snapshot_over_env_step"] = (
+        per_decision["supervisor"] + per_decision["snapshot"]
+    ) / per_decision["env_step"]
     return per_decision
 
 

@@ -70,7 +70,16 @@ class LowLevelController:
         previous = k.speed if first else self.heading_error  # (unused at the first step)
         references, integrals, errors, steers, throttles = [], [], [], [], []
         for spec, vy_cmd, ax, ref, integral, prev, speed, y, heading in zip(
-            world.specs, v_y, a_x, self.speed_reference, self.speed_integral, previous, k.speed, k.y, k.heading
+            world.specs,
+            v_y,
+            a_x,
+            self.speed_reference,
+            self.speed_integral,
+            previous,
+            k.speed,
+            k.y,
+            k.heading,
+            strict=True,
         ):
             # Longitudinal: follow a speed reference that integrates the commanded a_x.
             ref = min(max(ref, speed - max_error), speed + max_error)

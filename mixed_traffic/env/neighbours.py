@@ -65,12 +65,13 @@ def find_neighbours(x, y, length, width, road: Road, obstacles=()) -> Neighbours
     n_vehicles = len(x)
     x, y, length, width = list(x), list(y), list(length), list(width)
     for row in obstacles:
-        for column, value in zip((x, y, length, width), row):
+        for column, value in zip((x, y, length, width), row, strict=True):
             column.append(float(value))
     lanes = range(road.n_lanes)
     edges = [k * road.lane_width for k in range(road.n_lanes + 1)]
     occupied = [  # the lanes each footprint overlaps
-        [k for k in lanes if y_i + w_i / 2 > edges[k] and y_i - w_i / 2 < edges[k + 1]] for y_i, w_i in zip(y, width)
+        [k for k in lanes if y_i + w_i / 2 > edges[k] and y_i - w_i / 2 < edges[k + 1]]
+        for y_i, w_i in zip(y, width, strict=True)
     ]
     order = sorted(range(len(x)), key=x.__getitem__)  # stable: ties by index
     no_one = [-1] * road.n_lanes

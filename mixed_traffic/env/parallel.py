@@ -231,10 +231,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 hit_by[c.a].append(names[c.b])
                 hit_by[c.b].append(names[c.a])
         if contacts:
-            self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by)]
+            self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by, strict=True)]
 
         steer, throttle = self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
-        observations = {EGO: observe.ego_observation(seen_speed, k.y[0], nb, road, s.ego_sensing_range, steer, throttle)}
+        observations = {
+            EGO: observe.ego_observation(seen_speed, k.y[0], nb, road, s.ego_sensing_range, steer, throttle)
+        }
         mv_obs = observe.mv_observations(
             seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds
         )
@@ -304,7 +306,16 @@ class MixedTrafficParallelEnv(ParallelEnv):
             _, names, mv_obs, time = self._last
             state = self.world.state()
             self._snapshot = TrafficSnapshot(
-                names, self.scenario.road, state.x, state.y, state.speed, state.vy, state.length, state.width, mv_obs, time
+                names,
+                self.scenario.road,
+                state.x,
+                state.y,
+                state.speed,
+                state.vy,
+                state.length,
+                state.width,
+                mv_obs,
+                time,
             )
         return self._snapshot
 

@@ -229,7 +229,7 @@ class World:
             vy = [records[r + 4] for r in self._records]
             cos_h = [math.cos(h) for h in heading]
             sin_h = [math.sin(h) for h in heading]
-            speed = [a * c + b * s for a, b, c, s in zip(vx, vy, cos_h, sin_h)]
+            speed = [a * c + b * s for a, b, c, s in zip(vx, vy, cos_h, sin_h, strict=True)]
             self._kinematics = Kinematics(x, y, heading, vx, vy, speed, cos_h, sin_h)
         return self._kinematics
 
@@ -260,7 +260,16 @@ class World:
         k = self.kinematics()
         commands = self._commands
         for r, spec, c, s, v, vx, vy, steer, throttle in zip(
-            self._records, self.specs, k.cos_h, k.sin_h, k.speed, k.vx, k.vy, self.steer, self.throttle
+            self._records,
+            self.specs,
+            k.cos_h,
+            k.sin_h,
+            k.speed,
+            k.vx,
+            k.vy,
+            self.steer,
+            self.throttle,
+            strict=True,
         ):
             commands[r : r + 5] = tyre_update(spec, c, s, v, vx, vy, steer, throttle, dt)
         self._write.write(self.space, commands)
