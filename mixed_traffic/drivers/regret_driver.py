@@ -19,6 +19,11 @@ from mixed_traffic.drivers.observation import SIDES, MVObs
 from mixed_traffic.drivers.regret import RegretParams, net_advantage_of_floats
 
 LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
+# The fields read at every decision, as plain ints: looking up an enum member costs about
+# 75 ns, and every MV's decision and info read some twenty.
+_SPEED, _BEST_SPEED, _LANE, _LANE_OFFSET, _LEADER_GAP, _LEADER_SPEED = map(
+    int, (MVObs.SPEED, MVObs.BEST_SPEED, MVObs.LANE, MVObs.LANE_OFFSET, MVObs.LEADER_GAP, MVObs.LEADER_SPEED)
+)
 
 
 def lane_change_step(obs: np.ndarray, lane: int, target_lane: int | None) -> tuple[int, int | None]:
@@ -31,7 +36,7 @@ def lane_change_step(obs: np.ndarray, lane: int, target_lane: int | None) -> tup
         return KEEP, None
     if lane != target_lane:
         return (LEFT if target_lane > lane else RIGHT), target_lane
-    if abs(float(obs[MVObs.LANE_OFFSET])) < LANE_CHANGE_DONE_OFFSET:
+    if abs(float(obs[_LANE_OFFSET])) < LANE_CHANGE_DONE_OFFSET:
         return KEEP, None
     return KEEP, target_lane
 
@@ -52,7 +57,7 @@ def is_blocked(obs, sensing_range: float) -> bool:
     ``obs``: an MV observation, its numpy row or the row as a list of floats.
     """
     return bool(
-        obs[MVObs.LEADER_GAP] < observed_range(sensing_range) and obs[MVObs.LEADER_SPEED] < obs[MVObs.BEST_SPEED]
+        obs[_LEADER_GAP] < observed_range(sensing_range) and obs[_LEADER_SPEED] < obs[_BEST_SPEED]
     )
 
 
@@ -62,8 +67,8 @@ def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str
     Nobody approaching within ``sensing_range`` means ``t_c = inf`` and ``v_f = v_b``;
     somebody alongside in that lane (a negative gap) gives ``-inf``: keep.
     """
-    v_c, v_b = float(obs[MVObs.SPEED]), float(obs[MVObs.BEST_SPEED])
-    v_s = float(obs[MVObs.LEADER_SPEED])
+    v_c, v_b = float(obs[_SPEED]), float(obs[_BEST_SPEED])
+    v_s = float(obs[_LEADER_SPEED])
     advantages = {}
     for side, (_, exists, rear_gap, rear_speed, front_gap, _) in SIDES.items():
         if obs[exists] < 0.5:
@@ -121,7 +126,7 @@ class RegretDriver:
 
     def act(self, obs: np.ndarray) -> int:
         obs = obs.tolist() if isinstance(obs, np.ndarray) else list(obs)  # plain floats: cheaper to index
-        lane = int(round(float(obs[MVObs.LANE])))
+        lane = int(round(float(obs[_LANE])))
         if self.target_lane is None and is_blocked(obs, self.sensing_range):
             advantages = self.lane_change_advantage(obs)
             side = max(advantages, key=advantages.get, default=None)
@@ -135,10 +140,10 @@ class RegretDriver:
         return lateral
 
     def _longitudinal(self, obs: np.ndarray) -> int:
-        v, v_b = float(obs[MVObs.SPEED]), float(obs[MVObs.BEST_SPEED])
-        gap, speed = self._gap(obs[MVObs.LEADER_GAP]), float(obs[MVObs.LEADER_SPEED])
+        v, v_b = float(obs[_SPEED]), float(obs[_BEST_SPEED])
+        gap, speed = self._gap(obs[_LEADER_GAP]), float(obs[_LEADER_SPEED])
         wanted = idm_acceleration(v, v_b, gap, speed, self.idm)
-        lane = int(round(float(obs[MVObs.LANE])))
+        lane = int(round(float(obs[_LANE])))
         if self.target_lane is not None and self.target_lane != lane:
             _, exists, _, _, front_gap, front_speed = SIDES["left" if self.target_lane > lane else "right"]
             if obs[exists] > 0.5:
