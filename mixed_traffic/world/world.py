@@ -162,6 +162,7 @@ class World:
         self._state: VehicleState | None = None  # the same as arrays, when asked for
         self._sizes: np.ndarray | None = None  # (2, n) every vehicle's length and width
         self._records: list[int] | None = None  # each vehicle's first float in pymunk's body order
+        self._in_order = False  # whether those are 0, 5, 10, ...: the vehicles first, as added
         self._read = _Batch(_READ)
         self._write: _Batch | None = None  # sized by the number of bodies, in _learn_native_order
         self._add_edges()
@@ -222,11 +223,11 @@ class World:
             if self._records is None:
                 self._learn_native_order()
             records = self._read.read(self.space)  # 5 floats a body, in pymunk's order
-            heading = [records[r] for r in self._records]
-            x = [records[r + 1] for r in self._records]
-            y = [records[r + 2] for r in self._records]
-            vx = [records[r + 3] for r in self._records]
-            vy = [records[r + 4] for r in self._records]
+            if self._in_order:  # the vehicles first, in the order they were added: slices
+                end = len(self._records) * 5
+                heading, x, y, vx, vy = (records[field:end:5] for field in range(5))
+            else:
+                heading, x, y, vx, vy = ([records[r + field] for r in self._records] for field in range(5))
             cos_h = [math.cos(h) for h in heading]
             sin_h = [math.sin(h) for h in heading]
             speed = [a * c + b * s for a, b, c, s in zip(vx, vy, cos_h, sin_h, strict=True)]
@@ -251,6 +252,7 @@ class World:
         ids = _Batch(BodyFields.BODY_ID).read_ints(self.space)
         row_of = {body_id: row for row, body_id in enumerate(ids)}
         self._records = [5 * row_of[body.id] for body in self._bodies]
+        self._in_order = self._records == list(range(0, 5 * len(self._bodies), 5))
         # The static body's record stays zero and is ignored.
         self._commands = [0.0] * (5 * len(ids))
         self._write = _Batch(_WRITE, len(self._commands))

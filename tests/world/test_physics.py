@@ -102,3 +102,16 @@ def test_a_fresh_world_replays_exactly():
         return np.stack([state.x, state.y, state.heading, state.vx, state.vy]).tolist()
 
     assert run() == run()
+
+
+def test_the_state_reads_the_same_by_slices_and_by_each_vehicles_record():
+    world = World(ROAD)
+    for i in range(4):
+        world.add_vehicle(VehicleSpec(), 20.0 + 15.0 * i, 1.75 + 3.5 * (i % 2), 5.0 + i, heading=0.01 * i)
+    for _ in range(5):
+        world.step(DT)
+    assert world._in_order  # pymunk lists the vehicles first, in the order they were added
+    by_slices = world.kinematics()
+    world._in_order, world._kinematics = False, None
+    assert world.kinematics() == by_slices
+    assert world.state().x.tolist() == by_slices.x
