@@ -56,9 +56,7 @@ def is_blocked(obs, sensing_range: float) -> bool:
 
     ``obs``: an MV observation, its numpy row or the row as a list of floats.
     """
-    return bool(
-        obs[_LEADER_GAP] < observed_range(sensing_range) and obs[_LEADER_SPEED] < obs[_BEST_SPEED]
-    )
+    return bool(obs[_LEADER_GAP] < observed_range(sensing_range) and obs[_LEADER_SPEED] < obs[_BEST_SPEED])
 
 
 def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str, float]:
