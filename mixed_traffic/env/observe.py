@@ -33,6 +33,7 @@ import numpy as np
 
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, SIDES, MVObs
 from mixed_traffic.env.neighbours import Neighbours
+from mixed_traffic.numeric import clip
 from mixed_traffic.world.road import Road
 
 EGO_OBS_SIZE = 12
@@ -116,5 +117,4 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
                 row += (0.0, 0.0, 0.0, 0.0, 0.0)
         rows.append(row)
     low, high = bounds
-    obs = np.array(rows, dtype=np.float64).reshape(-1, MV_OBS_SIZE)
-    return np.minimum(np.maximum(obs, low), high).astype(np.float32)
+    return clip(np.array(rows, dtype=np.float64).reshape(-1, MV_OBS_SIZE), low, high).astype(np.float32)

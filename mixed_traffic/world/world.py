@@ -134,8 +134,7 @@ class _Batch:
         return ffi.unpack(self.floats.arr, self.floats.num)
 
     def read_ints(self, space: pymunk.Space) -> list[int]:
-        self.floats.num = self.ints.num = 0
-        lib.cpSpaceEachBody(space._space, _GET, self.data)
+        self.read(space)
         return ffi.unpack(self.ints.arr, self.ints.num)
 
     def write(self, space: pymunk.Space, values: list[float]) -> None:
