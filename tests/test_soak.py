@@ -75,7 +75,7 @@ def test_soak_reports_pymunk_objects_that_outlive_their_episode(monkeypatch):
 
     def keep_old_worlds(self, **kwargs):
         if hasattr(self.parallel, "world"):
-            kept.append(self.parallel.world)
+            kept.append(self.parallel.world.space)  # a space kept beyond its episode (the env closes its world)
         return reset(self, **kwargs)
 
     monkeypatch.setattr(EgoEnv, "reset", keep_old_worlds)

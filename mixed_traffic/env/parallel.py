@@ -110,6 +110,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
         s = self.scenario = self.template.draw(self.np_random)
+        if self._last is not None:
+            self.world.close()  # free the last episode's pymunk objects now, not at a garbage collection
         self.world = World(s.road)
         starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
         for lane, x, speed in starts:
@@ -333,6 +335,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
         return self._renderer.draw(self.world, self._last[0], self._names)
 
     def close(self):
+        if self._last is not None:
+            self.world.close()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

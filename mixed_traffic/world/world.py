@@ -16,7 +16,9 @@ transcendental functions are ``math``'s (the platform's C library), not numpy's 
 ones, whose last bits differ between CPUs with and without AVX-512.
 
 A fresh ``pymunk.Space`` is built for every world: pymunk caches contact impulses, so a
-rebuilt space is what makes an episode replay exactly.
+rebuilt space is what makes an episode replay exactly. :meth:`World.close` frees it at
+once (the env closes its world at every reset); a world that is only dropped waits for a
+full garbage collection.
 """
 
 from __future__ import annotations
@@ -196,6 +198,7 @@ class World:
 
     def add_vehicle(self, spec: VehicleSpec, x: float, y: float, speed: float, heading: float = 0.0) -> int:
         """Put a vehicle on the road and return its index."""
+        self._check_open()
         body, shape = make_body(spec, x, y, speed, heading)
         shape.collision_type = VEHICLE
         self.space.add(body, shape)
@@ -219,6 +222,7 @@ class World:
     def kinematics(self) -> Kinematics:
         """The state now as lists of floats (read once per step, then cached)."""
         if self._kinematics is None:
+            self._check_open()
             if self._records is None:
                 self._learn_native_order()
             records = self._read.read(self.space)  # 5 floats a body, in pymunk's order
@@ -258,6 +262,7 @@ class World:
 
     def step(self, dt: float) -> list[Contact]:
         """Advance the physics by ``dt`` seconds; return the contacts that began."""
+        self._check_open()
         k = self.kinematics()
         commands = self._commands
         for r, spec, c, s, v, vx, vy, steer, throttle in zip(
@@ -279,6 +284,34 @@ class World:
         self.steps += 1
         self._kinematics = self._state = None
         return self._contacts
+
+    def close(self) -> None:
+        """Free the world's pymunk objects now; a closed world cannot step or be read.
+
+        pymunk's bodies, shapes and collision handlers each hold a cffi handle to
+        themselves, and the space holds this world's callbacks: cycles that only a full
+        garbage collection frees (see :func:`_collect_dead_spaces`). Dropping those
+        handles (nothing reads them once the world no longer steps) leaves no cycle, so
+        the space and everything in it is freed as soon as the last reference goes: the
+        env closes its world at every reset. Closing twice does nothing.
+        """
+        space = self.space
+        if space is None:
+            return
+        for body in (*space.bodies, space.static_body):
+            body._data_handle = None
+        for shape in space.shapes:
+            shape._h = None
+        for handler in space._handlers.values():
+            handler._userData = None
+        space._handlers.clear()
+        self.space = None
+        self._bodies, self._index_of = [], {}
+        self._kinematics = self._state = None
+
+    def _check_open(self) -> None:
+        if self.space is None:
+            raise RuntimeError("this World was closed (World.close(), which the env calls at every reset)")
 
     def corners(self, index: int) -> list[tuple[float, float]]:
         """[m] the four corners of a vehicle's footprint, in world coordinates."""

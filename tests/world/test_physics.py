@@ -1,3 +1,6 @@
+import gc
+import weakref
+
 import numpy as np
 import pytest
 
@@ -115,3 +118,65 @@ def test_the_state_reads_the_same_by_slices_and_by_each_vehicles_record():
     world._in_order, world._kinematics = False, None
     assert world.kinematics() == by_slices
     assert world.state().x.tolist() == by_slices.x
+
+
+def _crash_two_vehicles() -> World:
+    """A world whose two vehicles have collided (so chipmunk holds arbiters between them)."""
+    world = World(ROAD)
+    world.add_vehicle(VehicleSpec(), 20.0, 1.75, 15.0)
+    world.add_vehicle(VehicleSpec(), 26.0, 1.75, 0.0)
+    controller = LowLevelController(world)
+    for _ in range(10):
+        controller.apply([0.0, 0.0], [0.0, 0.0], DT)
+        world.step(DT)
+    return world
+
+
+def test_a_closed_world_is_freed_without_a_garbage_collection():
+    world = _crash_two_vehicles()
+    space = weakref.ref(world.space)
+    bodies = [weakref.ref(b) for b in world._bodies]
+    dropped = weakref.ref(_crash_two_vehicles().space)  # dropped, not closed: held by reference cycles
+    gc.disable()
+    try:
+        world.close()
+        world.close()  # twice: nothing more happens
+        assert space() is None and all(b() is None for b in bodies)
+        assert dropped() is not None
+    finally:
+        gc.enable()
+    gc.collect()
+    assert dropped() is None
+
+
+def test_a_closed_world_refuses_to_step_or_be_read():
+    world = _crash_two_vehicles()
+    world.close()
+    for use in (
+        lambda: world.step(DT),
+        world.kinematics,
+        world.state,
+        lambda: world.add_vehicle(VehicleSpec(), 0, 1.75, 0),
+    ):
+        with pytest.raises(RuntimeError, match="closed"):
+            use()
+
+
+def test_the_env_frees_the_last_episodes_world_at_reset():
+    import mixed_traffic
+
+    env = mixed_traffic.parallel_env("paper-two-lane")
+    observations, _ = env.reset(seed=0)
+    for _ in range(5):
+        observations, *_ = env.step(env.with_mv_actions(observations, ego=4))
+    space = weakref.ref(env.world.space)
+    gc.disable()
+    try:
+        env.reset(seed=1)
+        assert space() is None
+        replay = env.world.state().x.copy()
+    finally:
+        gc.enable()
+    env.reset(seed=1)
+    assert np.array_equal(env.world.state().x, replay)
+    env.close()
