@@ -1,7 +1,7 @@
 """Vehicle bodies: pymunk boxes with ideal-ish tyres and bicycle steering.
 
 Every vehicle has two inputs, ``steer`` (front-wheel angle) and ``throttle`` in [-1, 1].
-Before every physics step :func:`tyre_update` turns them into a vehicle's velocity and
+Before every physics step :func:`tyre_updates` turns them into a vehicle's velocity and
 force:
 
 - the tyres remove sideways slip, up to what friction allows (so a hard knock can
@@ -46,28 +46,35 @@ def make_body(spec: VehicleSpec, x: float, y: float, speed: float, heading: floa
     return body, shape
 
 
-def tyre_update(spec: VehicleSpec, cos_h, sin_h, v_long, vx, vy, steer, throttle, dt: float):
-    """One vehicle's velocity, yaw rate and force for this step, from floats.
+def tyre_updates(specs, cos_h, sin_h, v_long, vx, vy, steer, throttle, dt: float) -> list[float]:
+    """Every vehicle's velocity, yaw rate and force for this step, from lists of floats.
 
-    ``cos_h, sin_h``: of its heading; ``v_long``: its speed along the heading (the world
-    has them from reading its state). Returns ``(vx, vy, yaw_rate, fx, fy)`` in the world frame.
+    One entry per vehicle in each list: its spec, the cos and sin of its heading, its
+    speed along the heading (the world has them from reading its state), its world-frame
+    velocity and its inputs. Returns ``vx, vy, yaw_rate, fx, fy`` in the world frame for
+    each vehicle in turn: 5 floats a vehicle, what the world writes to pymunk.
+    (Clamps are written as comparisons: ``min``/``max`` calls cost more than the
+    arithmetic here, and give the same values.)
     """
-    v_lat = vy * cos_h - vx * sin_h
-    # Tyres: cancel sideways slip, as far as friction allows in one step.
-    max_slip_change = spec.tyre_friction * GRAVITY * dt
-    v_lat = v_lat - min(max(v_lat, -max_slip_change), max_slip_change)
-    # Engine and brakes: never reverse, never beyond the top speed.
-    throttle = min(max(throttle, -1.0), 1.0)
-    accel = throttle * (spec.accel_max if throttle >= 0.0 else spec.brake_max)
-    v_long_ahead = max(v_long, 0.0)
-    accel = min(max(accel, -v_long_ahead / dt), (spec.max_speed - v_long) / dt)
-    # Steering: a kinematic bicycle.
-    yaw_rate = v_long_ahead * math.tan(min(max(steer, -spec.max_steer), spec.max_steer)) / spec.wheelbase
-    force = spec.mass * accel
-    return (
-        v_long_ahead * cos_h - v_lat * sin_h,
-        v_long_ahead * sin_h + v_lat * cos_h,
-        yaw_rate,
-        force * cos_h,
-        force * sin_h,
-    )
+    out: list[float] = []
+    for spec, c, s, v, vx_i, vy_i, angle, pedal in zip(
+        specs, cos_h, sin_h, v_long, vx, vy, steer, throttle, strict=True
+    ):
+        v_lat = vy_i * c - vx_i * s
+        # Tyres: cancel sideways slip, as far as friction allows in one step.
+        slip = spec.tyre_friction * GRAVITY * dt
+        v_lat = v_lat - (-slip if v_lat < -slip else slip if v_lat > slip else v_lat)
+        # Engine and brakes: never reverse, never beyond the top speed.
+        pedal = -1.0 if pedal < -1.0 else 1.0 if pedal > 1.0 else pedal
+        accel = pedal * (spec.accel_max if pedal >= 0.0 else spec.brake_max)
+        v_ahead = 0.0 if v < 0.0 else v
+        low, high = -v_ahead / dt, (spec.max_speed - v) / dt
+        accel = low if accel < low else accel
+        accel = high if high < accel else accel
+        # Steering: a kinematic bicycle.
+        limit = spec.max_steer
+        angle = -limit if angle < -limit else limit if angle > limit else angle
+        yaw_rate = v_ahead * math.tan(angle) / spec.wheelbase
+        force = spec.mass * accel
+        out += (v_ahead * c - v_lat * s, v_ahead * s + v_lat * c, yaw_rate, force * c, force * s)
+    return out

@@ -35,7 +35,7 @@ from pymunk._chipmunk_cffi import ffi, lib
 from pymunk.batch import BodyFields
 
 from mixed_traffic.world.road import Road
-from mixed_traffic.world.vehicle import VehicleSpec, make_body, tyre_update
+from mixed_traffic.world.vehicle import VehicleSpec, make_body, tyre_updates
 
 VEHICLE = 1  # pymunk collision types
 EDGE = 2
@@ -264,21 +264,13 @@ class World:
         """Advance the physics by ``dt`` seconds; return the contacts that began."""
         self._check_open()
         k = self.kinematics()
-        commands = self._commands
-        for r, spec, c, s, v, vx, vy, steer, throttle in zip(
-            self._records,
-            self.specs,
-            k.cos_h,
-            k.sin_h,
-            k.speed,
-            k.vx,
-            k.vy,
-            self.steer,
-            self.throttle,
-            strict=True,
-        ):
-            commands[r : r + 5] = tyre_update(spec, c, s, v, vx, vy, steer, throttle, dt)
-        self._write.write(self.space, commands)
+        values = tyre_updates(self.specs, k.cos_h, k.sin_h, k.speed, k.vx, k.vy, self.steer, self.throttle, dt)
+        if not self._in_order:  # each vehicle's 5 floats where pymunk lists its body
+            commands = self._commands
+            for i, r in enumerate(self._records):
+                commands[r : r + 5] = values[5 * i : 5 * i + 5]
+            values = commands
+        self._write.write(self.space, values)  # the vehicles first: the static body's stay zero
         self._contacts = []
         self.space.step(dt)
         self.steps += 1

@@ -120,6 +120,22 @@ def test_the_state_reads_the_same_by_slices_and_by_each_vehicles_record():
     assert world.state().x.tolist() == by_slices.x
 
 
+def test_commands_write_the_same_by_one_block_and_by_each_vehicles_record():
+    worlds = []
+    for by_records in (False, True):
+        world = World(ROAD)
+        for i in range(4):
+            world.add_vehicle(VehicleSpec(), 20.0 + 15.0 * i, 1.75 + 3.5 * (i % 2), 5.0 + i, heading=0.01 * i)
+        world.kinematics()  # learns pymunk's order
+        world._in_order = not by_records
+        world.steer, world.throttle = [0.1, -0.05, 0.0, 0.3], [0.5, -0.5, 1.0, 0.0]
+        for _ in range(5):
+            world.step(DT)
+        worlds.append(world)
+    in_block, by_record = (w.kinematics() for w in worlds)
+    assert in_block == by_record and in_block.heading[0] != 0.0
+
+
 def _crash_two_vehicles() -> World:
     """A world whose two vehicles have collided (so chipmunk holds arbiters between them)."""
     world = World(ROAD)
