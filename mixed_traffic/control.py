@@ -81,20 +81,30 @@ class LowLevelController:
             k.heading,
             strict=True,
         ):
+            # (Clamps are comparisons: min/max calls cost more than this arithmetic, same values.)
             # Longitudinal: follow a speed reference that integrates the commanded a_x.
-            ref = min(max(ref, speed - max_error), speed + max_error)
+            low, high = speed - max_error, speed + max_error
+            ref = low if low > ref else ref
+            ref = high if high < ref else ref
             error = ref - speed
-            integral = min(max(integral + error * dt, -limit), limit)
+            integral = integral + error * dt
+            integral = -limit if -limit > integral else limit if limit < integral else integral
             accel = ax + (kp * error + ki * integral)
-            references.append(min(max(ref + ax * dt, 0.0), spec.max_speed))
+            ref = ref + ax * dt
+            ref = 0.0 if 0.0 > ref else ref
+            references.append(spec.max_speed if spec.max_speed < ref else ref)
             integrals.append(integral)
-            throttles.append(min(max(accel / (spec.accel_max if accel >= 0.0 else spec.brake_max), -1.0), 1.0))
+            pedal = accel / (spec.accel_max if accel >= 0.0 else spec.brake_max)
+            throttles.append(-1.0 if -1.0 > pedal else 1.0 if 1.0 < pedal else pedal)
             # Lateral: desired lateral speed -> desired heading -> yaw rate -> steering angle.
             if vy_cmd == 0.0:  # lane keeping: back to the centre of the lane the vehicle is in
-                lane = min(max(math.floor(y / lane_width), 0), top_lane)
+                lane = math.floor(y / lane_width)
+                lane = 0 if 0 > lane else top_lane if top_lane < lane else lane
                 vy_cmd = keep_gain * ((lane + 0.5) * lane_width - y)
-            steer_speed = max(speed, MIN_STEER_SPEED)
-            error = min(max(math.atan2(vy_cmd, steer_speed), -max_heading), max_heading) - heading
+            steer_speed = MIN_STEER_SPEED if MIN_STEER_SPEED > speed else speed
+            wanted = math.atan2(vy_cmd, steer_speed)
+            wanted = -max_heading if -max_heading > wanted else max_heading if max_heading < wanted else wanted
+            error = wanted - heading
             yaw_rate = heading_kp * error if first else heading_kp * error + heading_kd * ((error - prev) / dt)
             errors.append(error)
             steers.append(math.atan(yaw_rate * spec.wheelbase / steer_speed))
