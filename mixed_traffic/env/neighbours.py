@@ -62,19 +62,19 @@ def find_neighbours(x, y, length, width, road: Road, obstacles=()) -> Neighbours
     leader): O(n x lanes) after the sort. :func:`find_neighbours_all_pairs` is the
     brute-force reference it is tested against.
     """
-    n_vehicles = len(x)
+    n_vehicles, n_lanes, lane_width = len(x), road.n_lanes, road.lane_width
     x, y, length, width = list(x), list(y), list(length), list(width)
     for row in obstacles:
         for column, value in zip((x, y, length, width), row, strict=True):
             column.append(float(value))
-    lanes = range(road.n_lanes)
-    edges = [k * road.lane_width for k in range(road.n_lanes + 1)]
-    occupied = [  # the lanes each footprint overlaps
-        [k for k in lanes if y_i + w_i / 2 > edges[k] and y_i - w_i / 2 < edges[k + 1]]
-        for y_i, w_i in zip(y, width, strict=True)
-    ]
+    lanes = range(n_lanes)
+    edges = [k * lane_width for k in range(n_lanes + 1)]
+    occupied = []  # the lanes each footprint overlaps
+    for y_i, w_i in zip(y, width, strict=True):
+        top, bottom = y_i + w_i / 2, y_i - w_i / 2
+        occupied.append([k for k in lanes if top > edges[k] and bottom < edges[k + 1]])
     order = sorted(range(len(x)), key=x.__getitem__)  # stable: ties by index
-    no_one = [-1] * road.n_lanes
+    no_one = [-1] * n_lanes
     rear, nearest = [no_one] * n_vehicles, list(no_one)
     for i in order:  # from the back
         if i < n_vehicles:
@@ -90,17 +90,15 @@ def find_neighbours(x, y, length, width, road: Road, obstacles=()) -> Neighbours
         for k in occupied[i]:
             nearest[k] = i
 
-    def gaps(i: int, others: list[int]) -> list[float]:  # bumper to bumper along x
-        return [abs(x[j] - x[i]) - (length[i] + length[j]) / 2 if j >= 0 else math.inf for j in others]
-
-    top = road.n_lanes - 1
-    return Neighbours(
-        front,
-        [gaps(i, front[i]) for i in range(n_vehicles)],
-        rear,
-        [gaps(i, rear[i]) for i in range(n_vehicles)],
-        [min(max(math.floor(y[i] / road.lane_width), 0), top) for i in range(n_vehicles)],  # road.lane_of
-    )
+    inf, top_lane = math.inf, n_lanes - 1
+    front_gap, rear_gap, lane = [], [], []
+    for i in range(n_vehicles):  # gaps bumper to bumper along x
+        x_i, length_i = x[i], length[i]
+        front_gap.append([abs(x[j] - x_i) - (length_i + length[j]) / 2 if j >= 0 else inf for j in front[i]])
+        rear_gap.append([abs(x[j] - x_i) - (length_i + length[j]) / 2 if j >= 0 else inf for j in rear[i]])
+        k = math.floor(y[i] / lane_width)  # road.lane_of
+        lane.append(0 if 0 > k else top_lane if top_lane < k else k)
+    return Neighbours(front, front_gap, rear, rear_gap, lane)
 
 
 def find_neighbours_all_pairs(x, y, length, width, road: Road, obstacles: np.ndarray | None = None) -> Neighbours:
