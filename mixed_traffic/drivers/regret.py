@@ -148,7 +148,8 @@ def net_advantage_of_floats(v_s: float, v_c: float, v_f: float, v_b: float, d: f
     if closing <= 0.0 or d > horizon:
         p_hat = 1.0
     elif horizon > 0.0:
-        p_hat = min(max(d / horizon, 0.0), 1.0)
+        p_hat = d / horizon
+        p_hat = 0.0 if 0.0 > p_hat else 1.0 if 1.0 < p_hat else p_hat  # (comparisons: cheaper than min/max calls)
     else:
         p_hat = 0.0
     if p_hat <= 0.0:
@@ -161,12 +162,14 @@ def net_advantage_of_floats(v_s: float, v_c: float, v_f: float, v_b: float, d: f
         except OverflowError:
             exponent = math.inf
         w = math.exp(-params.beta1 * exponent) if params.beta1 > 0 else 1.0
-    v_s_c, v_f_c = max(v_s, MIN_SPEED), max(v_f, MIN_SPEED)
+    v_s_c = MIN_SPEED if MIN_SPEED > v_s else v_s
+    v_f_c = MIN_SPEED if MIN_SPEED > v_f else v_f
     du_nc = params.eta1 * (v_b / (v_s_c * v_f_c**2) - 1.0 / v_f_c**2)
     return w * _regret_scalar(du_nc, params) + (1.0 - w) * params.collision_regret
 
 
 def _regret_scalar(du: float, params: RegretParams) -> float:
-    arg = min(max(params.sigma2 * du, -SINH_ARG_MAX), SINH_ARG_MAX)
+    arg = params.sigma2 * du
+    arg = -SINH_ARG_MAX if -SINH_ARG_MAX > arg else SINH_ARG_MAX if SINH_ARG_MAX < arg else arg
     q = params.sigma1 * math.sinh(arg) + params.sigma3 * du
-    return min(max(q, -MAX_REGRET), MAX_REGRET)
+    return -MAX_REGRET if -MAX_REGRET > q else MAX_REGRET if MAX_REGRET < q else q

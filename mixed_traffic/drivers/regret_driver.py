@@ -24,6 +24,7 @@ LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new la
 _SPEED, _BEST_SPEED, _LANE, _LANE_OFFSET, _LEADER_GAP, _LEADER_SPEED = map(
     int, (MVObs.SPEED, MVObs.BEST_SPEED, MVObs.LANE, MVObs.LANE_OFFSET, MVObs.LEADER_GAP, MVObs.LEADER_SPEED)
 )
+_SIDES = {side: tuple(map(int, fields)) for side, fields in SIDES.items()}  # SIDES with plain ints
 
 
 def lane_change_step(obs: np.ndarray, lane: int, target_lane: int | None) -> tuple[int, int | None]:
@@ -68,7 +69,7 @@ def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str
     v_c, v_b = float(obs[_SPEED]), float(obs[_BEST_SPEED])
     v_s = float(obs[_LEADER_SPEED])
     advantages = {}
-    for side, (_, exists, rear_gap, rear_speed, front_gap, _) in SIDES.items():
+    for side, (_, exists, rear_gap, rear_speed, front_gap, _) in _SIDES.items():
         if obs[exists] < 0.5:
             continue
         d = float(obs[rear_gap])
@@ -129,7 +130,7 @@ class RegretDriver:
             advantages = self.lane_change_advantage(obs)
             side = max(advantages, key=advantages.get, default=None)
             if side is not None and advantages[side] > 0.0:
-                self.target_lane = lane + SIDES[side][0]
+                self.target_lane = lane + _SIDES[side][0]
         lateral = self._lateral(obs, lane)
         return action_index(lateral, self._longitudinal(obs))
 
@@ -143,7 +144,7 @@ class RegretDriver:
         wanted = idm_acceleration(v, v_b, gap, speed, self.idm)
         lane = int(round(float(obs[_LANE])))
         if self.target_lane is not None and self.target_lane != lane:
-            _, exists, _, _, front_gap, front_speed = SIDES["left" if self.target_lane > lane else "right"]
+            _, exists, _, _, front_gap, front_speed = _SIDES["left" if self.target_lane > lane else "right"]
             if obs[exists] > 0.5:
                 gap, speed = self._gap(obs[front_gap]), float(obs[front_speed])
                 wanted = min(wanted, idm_acceleration(v, v_b, gap, speed, self.idm))

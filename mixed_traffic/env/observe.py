@@ -57,20 +57,22 @@ def ego_observation(speed, y: float, nb: Neighbours, road: Road, sensing_range: 
     ego_speed = speed[EGO]
     right, left = observed_lanes(nb.lane[EGO], road.n_lanes)
     obs = [0.0] * EGO_OBS_SIZE
-    ahead_behind = ((0, nb.front[EGO], nb.front_gap[EGO], 1.0), (4, nb.rear[EGO], nb.rear_gap[EGO], -1.0))
-    for offset, who, gaps, sign in ahead_behind:
-        for slot, lane in ((0, right), (1, left)):
+    for offset, who, gaps, sign in (
+        (0, nb.front[EGO], nb.front_gap[EGO], 1.0),
+        (4, nb.rear[EGO], nb.rear_gap[EGO], -1.0),
+    ):
+        for slot, lane in ((offset, right), (offset + 2, left)):
             j = -1 if lane is None else who[lane]
             if j < 0 or gaps[lane] > sensing_range:
-                obs[offset + 2 * slot] = sign
+                obs[slot] = sign
             else:
-                obs[offset + 2 * slot] = sign * gaps[lane] / sensing_range
-                obs[offset + 2 * slot + 1] = (speed[j] - ego_speed) / REL_SPEED_SCALE
+                obs[slot] = sign * gaps[lane] / sensing_range
+                obs[slot + 1] = (speed[j] - ego_speed) / REL_SPEED_SCALE
     obs[8] = 2.0 * y / road.width - 1.0
     obs[9] = 2.0 * ego_speed / SPEED_SCALE - 1.0
     obs[10] = steer
     obs[11] = throttle
-    return np.array([min(max(v, -1.0), 1.0) for v in obs], dtype=np.float32)
+    return np.array([-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in obs], dtype=np.float32)
 
 
 def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray, np.ndarray]:
@@ -96,7 +98,7 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
     time, then clipped to ``bounds`` (from :func:`mv_observation_bounds`) in one numpy call.
     """
     n_lanes, lane_width = road.n_lanes, road.lane_width
-    lane_ends = [road.lane_end(k) for k in range(n_lanes)]  # inf where a lane runs on
+    lane_ends = road.lane_end_xs  # inf where a lane runs on
 
     def seen(j: int, gap: float, v_b: float) -> tuple[float, float]:  # nobody: (sensing range, best speed)
         return (gap, speed[j]) if j >= 0 and gap < sensing_range else (sensing_range, v_b)

@@ -200,20 +200,26 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
     def _check_actions(self, actions: dict[str, int]) -> tuple[list[int], list[int]]:
         """(lateral, longitudinal) parts of every vehicle's action, after checking them."""
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(
-                f"no action for {missing}; every live agent needs one "
-                "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
-            )
-        unknown = sorted(actions.keys() - self._names)
-        if unknown:
-            raise ValueError(f"actions for unknown agents {unknown}; the agents on the road are {self._names}")
-        for name in self._names:
-            a = actions[name]
-            if not _is_int(a) or not 0 <= a < act.N_ACTIONS:
-                raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
-        indices = [int(actions[name]) for name in self._names]
+        names = self._names
+        given = [actions.get(name) for name in names] if len(actions) == len(names) else None
+        if given is None or None in given:  # an action missing, or one for an agent not on the road
+            missing = [a for a in self.agents if a not in actions]
+            if missing:
+                raise ValueError(
+                    f"no action for {missing}; every live agent needs one "
+                    "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
+                )
+            unknown = sorted(actions.keys() - names)
+            if unknown:
+                raise ValueError(f"actions for unknown agents {unknown}; the agents on the road are {names}")
+            given = [actions[name] for name in names]  # every agent's, one of them None
+        indices = []
+        for name, a in zip(names, given, strict=True):
+            if type(a) is not int or not 0 <= a < act.N_ACTIONS:  # plain ints in range, the common case, pass
+                if not _is_int(a) or not 0 <= a < act.N_ACTIONS:
+                    raise ValueError(f"action for {name!r} must be an int in 0..{act.N_ACTIONS - 1}, got {a!r}")
+                a = int(a)
+            indices.append(a)
         return [a // 3 for a in indices], [a % 3 for a in indices]
 
     # --- reading the world -------------------------------------------------------------

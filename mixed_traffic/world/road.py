@@ -10,6 +10,7 @@ closes it and the road's edge moves in to the next lane line.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +44,13 @@ class Road:
 
     def lane_end(self, lane: int) -> float:
         """[m] where ``lane`` ends: the wall's x, or inf for a lane that runs to the road's end."""
-        return next((end.x for end in self.lane_ends if end.lane == lane), float("inf"))
+        return self.lane_end_xs[lane]
+
+    @functools.cached_property
+    def lane_end_xs(self) -> tuple[float, ...]:
+        """[m] :meth:`lane_end` of every lane, from lane 0 (worked out once: observations read it every decision)."""
+        ends = {end.lane: end.x for end in self.lane_ends}
+        return tuple(ends.get(lane, float("inf")) for lane in range(self.n_lanes))
 
     @property
     def width(self) -> float:
