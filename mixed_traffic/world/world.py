@@ -228,7 +228,8 @@ class World:
             records = self._read.read(self.space)  # 5 floats a body, in pymunk's order
             if self._in_order:  # the vehicles first, in the order they were added: slices
                 end = len(self._records) * 5
-                heading, x, y, vx, vy = (records[field:end:5] for field in range(5))
+                heading, x, y = records[0:end:5], records[1:end:5], records[2:end:5]
+                vx, vy = records[3:end:5], records[4:end:5]
             else:
                 heading, x, y, vx, vy = ([records[r + field] for r in self._records] for field in range(5))
             cos_h = [math.cos(h) for h in heading]
