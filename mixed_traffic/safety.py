@@ -129,6 +129,8 @@ class SafetySupervisor:
         self._dv = parts * acceleration * self._kdt  # (3, K) [m/s] speed change per longitudinal part (v_x += a_x dt)
         self._dy = parts * lateral_speed * self._kdt  # (3, K) [m] lateral shift per lateral part
         self._dy_first_last = self._dy[:, 0].tolist(), self._dy[:, -1].tolist()
+        self._no_conflict = np.zeros((N_ACTIONS, 0, steps), dtype=bool)  # no MV near: (9, 0, K)
+        self._no_conflict.flags.writeable = False
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides) -> SafetySupervisor:
@@ -175,10 +177,13 @@ class SafetySupervisor:
         """
         road, dt, a = snapshot.road, self.dt, self.acceleration
         x, v, y, length, width = snapshot.x, snapshot.speed, snapshot.y, snapshot.length, snapshot.width
-        x0, v0, y0, half = float(x[0]), float(v[0]), float(y[0]), float(width[0]) / 2
+        # Plain floats up to the MVs within reach: most decisions have none, and then
+        # nothing else is computed (a loop over a few MVs costs less than numpy's calls).
+        xs, vs, lengths = x.tolist(), v.tolist(), length.tolist()
+        x0, v0, y0, half = xs[0], vs[0], float(y[0]), float(width[0]) / 2
         # Off-road per lateral part: the ego moves sideways monotonically, so its extreme
         # positions over the horizon are at the first or the last instant (right, keep, left).
-        front = x0 + float(length[0]) / 2
+        front = x0 + lengths[0] / 2
         low, high = road_edges(road, front)
         # the ego's front may pass a lane's end within the horizon: then the edges per instant
         crossing = bool(road.lane_ends) and any(
@@ -191,28 +196,27 @@ class SafetySupervisor:
             bool(y0 + first[2] - half < low or y0 + last[2] + half > high),
         )
         off_road = _OFF_ROAD[off]
-        # Only MVs that could come within d_s over the horizon matter (plain floats: most
-        # decisions have none near, and a loop over a few MVs costs less than numpy's calls).
-        xs, vs = x.tolist(), v.tolist()
-        extent, horizon = self.d_s + max(length.tolist()), self._horizon
+        # Only MVs that could come within d_s over the horizon matter: those closer than
+        # d_s plus what the gap can close by (and, with the braking margin, the room to brake).
+        extent, horizon = self.d_s + max(lengths), self._horizon
+        speed_change, braking, two_a = a * horizon, self.braking_margin, 2 * a
 
         def within_reach(other_x: float, other_speed: float) -> bool:
-            closing = abs(other_speed - v0) + a * horizon  # [m/s] at most
+            closing = abs(other_speed - v0) + speed_change  # [m/s] at most
             reach = extent + closing * horizon
-            if self.braking_margin:
-                reach += closing * closing / (2 * a)
+            if braking:
+                reach += closing * closing / two_a
             return abs(other_x - x0) < reach
 
         near = [m for m in range(len(xs) - 1) if within_reach(xs[m + 1], vs[m + 1])]
         # A lane drop within reach: the wall across the ending lane stands there like a
         # stopped vehicle, and beyond it the road's edge is the next lane line.
-        walls = [wall for wall in _walls(road) if within_reach(wall[0], 0.0)]
+        walls = [wall for wall in _walls(road) if within_reach(wall[0], 0.0)] if road.lane_ends else []
+        names = snapshot.names
+        if not near and not walls and not crossing:
+            return Judgement(off_road.copy(), off_road, self._no_conflict, _NO_MVS, _zeros(len(xs) - 1), names)
         near = np.array(near, dtype=np.intp)
         mv_vy = np.zeros(len(xs) - 1)
-        names = snapshot.names
-        if len(near) == 0 and not walls and not crossing:
-            conflict = np.zeros((N_ACTIONS, 0, len(self._k)), dtype=bool)
-            return Judgement(off_road.copy(), off_road, conflict, near, mv_vy, names)
         # The ego per longitudinal part (brake, hold, accelerate) and per lateral part
         # (right, keep, left): (3, K). Speeds never drop below 0.
         ego_v = np.maximum(v0 + self._dv, 0.0)
@@ -299,6 +303,18 @@ def road_edges(road, front):
         else:
             high = np.where(front >= end.x, road.width - road.lane_width, high)
     return low, high
+
+
+_NO_MVS = np.zeros(0, dtype=np.intp)
+_NO_MVS.flags.writeable = False
+
+
+@functools.lru_cache(maxsize=256)
+def _zeros(n: int) -> np.ndarray:
+    """A read-only (n,) array of zeros (the predicted lateral speeds when no MV is near)."""
+    zeros = np.zeros(n)
+    zeros.flags.writeable = False
+    return zeros
 
 
 @functools.lru_cache(maxsize=64)
