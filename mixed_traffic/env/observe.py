@@ -33,7 +33,6 @@ import numpy as np
 
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, SIDES, MVObs
 from mixed_traffic.env.neighbours import Neighbours
-from mixed_traffic.numeric import clip
 from mixed_traffic.world.road import Road
 
 EGO_OBS_SIZE = 12
@@ -95,7 +94,7 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
 
     ``speed``: every vehicle's speed, then the obstacles' (0); ``y``, ``x``: the
     vehicles'; ``best_speed``: the MVs'. Rows are built as lists of floats, one MV at a
-    time, then clipped to ``bounds`` (from :func:`mv_observation_bounds`) in one numpy call.
+    time, then clipped to ``bounds`` (from :func:`mv_observation_bounds`) in place, in numpy.
     """
     n_lanes, lane_width = road.n_lanes, road.lane_width
     lane_ends = road.lane_end_xs  # inf where a lane runs on
@@ -118,5 +117,9 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
             else:
                 row += (0.0, 0.0, 0.0, 0.0, 0.0)
         rows.append(row)
+    # Rounding to float32 first, then clipping to the float32 bounds, gives the same values
+    # as clipping first: rounding keeps order, and the bounds are float32 numbers.
+    views = np.array(rows, dtype=np.float32).reshape(-1, MV_OBS_SIZE)
     low, high = bounds
-    return clip(np.array(rows, dtype=np.float64).reshape(-1, MV_OBS_SIZE), low, high).astype(np.float32)
+    np.maximum(views, low, out=views)
+    return np.minimum(views, high, out=views)
