@@ -132,6 +132,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self._inflow = InflowQueue(schedule(s, self.np_random))
         self.agents = list(self._names)
         self.decisions = 0
+        self._period, self._max_decisions = s.decision_period, s.max_decisions  # read at every step
         self._crashed = [False] * len(starts)
         observations, _, infos = self._observe(contacts=[], lateral=[act.KEEP] * len(starts))
         return observations, infos
@@ -144,7 +145,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
     def _admit_inflow(self) -> int:
         """Put the vehicles whose time has come on the road; return how many entered."""
-        s, now = self.scenario, self.decisions * self.scenario.decision_period
+        s, now = self.scenario, self.decisions * self._period
         if not self._inflow.due(now):  # most decisions: no need to read the state as arrays
             return 0
         arrivals = self._inflow.admit(now, self.world.state(), s.road, s.vehicle.length)
@@ -185,7 +186,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         observations, rewards, infos = self._observe(contacts, lateral)
         ego_info = infos[EGO]
         ego_done = any(ego_info[END_INFO_KEYS[reason]] for reason in s.terminate_on)
-        out_of_time = self.decisions >= s.max_decisions and not ego_done
+        out_of_time = self.decisions >= self._max_decisions and not ego_done
         over = ego_done or out_of_time
         terminations = {EGO: ego_done}
         truncations = {EGO: out_of_time}
@@ -248,7 +249,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
         mv_obs = observe.mv_observations(
             seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds
         )
-        observations.update(zip(names[1:], mv_obs, strict=True))
+        # one row per MV by construction; strict=True would cost 0.6 us (a numpy array ends by raising)
+        observations.update(zip(names[1:], mv_obs, strict=False))
 
         # The ego's reward, from its lane's leader.
         speed, lanes = k.speed, nb.lane
@@ -284,7 +286,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 "lane": lanes[i],
             }
         mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
-        time = self.decisions * s.decision_period
+        time = self.decisions * self._period
         infos = {
             EGO: {
                 "collision": collision,
