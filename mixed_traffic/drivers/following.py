@@ -24,11 +24,12 @@ def idm_acceleration(
     """
     if best_speed <= 0.0:
         return -p.comfortable_brake if speed > 0.0 else 0.0
-    free = 1.0 - (max(speed, 0.0) / best_speed) ** p.delta
+    # (Clamps are comparisons: every MV calls this once or twice a decision, and a min/max
+    # call costs more than the arithmetic.)
+    free = 1.0 - ((0.0 if 0.0 > speed else speed) / best_speed) ** p.delta
     if gap is None:
         return p.accel * free
     closing = speed - leader_speed
-    desired_gap = p.min_gap + max(
-        0.0, speed * p.time_headway + speed * closing / (2.0 * math.sqrt(p.accel * p.comfortable_brake))
-    )
-    return p.accel * (free - (desired_gap / max(gap, 0.1)) ** 2)
+    dynamic_gap = speed * p.time_headway + speed * closing / (2.0 * math.sqrt(p.accel * p.comfortable_brake))
+    desired_gap = p.min_gap + (dynamic_gap if dynamic_gap > 0.0 else 0.0)
+    return p.accel * (free - (desired_gap / (0.1 if 0.1 > gap else gap)) ** 2)

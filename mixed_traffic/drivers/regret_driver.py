@@ -157,4 +157,7 @@ class RegretDriver:
         return level
 
     def _gap(self, gap: float) -> float | None:
-        return None if gap >= observed_range(self.sensing_range) else max(float(gap), 0.0)
+        if gap >= observed_range(self.sensing_range):
+            return None
+        gap = float(gap)
+        return 0.0 if 0.0 > gap else gap
