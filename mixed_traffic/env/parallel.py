@@ -115,7 +115,9 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self.world = World(s.road)
         starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
         for lane, x, speed in starts:
-            self.world.add_vehicle(s.vehicle, x, float(s.road.lane_center(lane)), speed)
+            self.world.add_vehicle(
+                s.vehicle, x, float((lane + 0.5) * s.road.lane_width), speed
+            )  # road.lane_center, without numpy
         self.controller = LowLevelController(self.world)
         for policy in self.mv_policies.values():
             if hasattr(policy, "reset"):
@@ -150,7 +152,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
             return 0
         arrivals = self._inflow.admit(now, self.world.state(), s.road, s.vehicle.length)
         for a in arrivals:
-            self.world.add_vehicle(s.vehicle, a.x, float(s.road.lane_center(a.lane)), a.speed)
+            self.world.add_vehicle(s.vehicle, a.x, float((a.lane + 0.5) * s.road.lane_width), a.speed)
             self.controller.add_vehicle(a.speed)
             self._names.append(a.name)
             self._drivers.append(a.driver)
