@@ -114,10 +114,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self.world.close()  # free the last episode's pymunk objects now, not at a garbage collection
         self.world = World(s.road)
         starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
-        for lane, x, speed in starts:
-            self.world.add_vehicle(
-                s.vehicle, x, float((lane + 0.5) * s.road.lane_width), speed
-            )  # road.lane_center, without numpy
+        for lane, x, speed in starts:  # y: road.lane_center(lane), without numpy
+            self.world.add_vehicle(s.vehicle, x, float((lane + 0.5) * s.road.lane_width), speed)
         self.controller = LowLevelController(self.world)
         for policy in self.mv_policies.values():
             if hasattr(policy, "reset"):
