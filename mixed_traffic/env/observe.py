@@ -93,8 +93,8 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
     """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs).
 
     ``speed``: every vehicle's speed, then the obstacles' (0); ``y``, ``x``: the
-    vehicles'; ``best_speed``: the MVs'. Rows are built as lists of floats, one MV at a
-    time, then clipped to ``bounds`` (from :func:`mv_observation_bounds`) in place, in numpy.
+    vehicles'; ``best_speed``: the MVs'. Rows are built as floats, one MV at a time, then
+    clipped to ``bounds`` (from :func:`mv_observation_bounds`) in place, in numpy.
     """
     n_lanes, lane_width = road.n_lanes, road.lane_width
     lane_ends = road.lane_end_xs  # inf where a lane runs on
@@ -102,24 +102,23 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
     def seen(j: int, gap: float, v_b: float) -> tuple[float, float]:  # nobody: (sensing range, best speed)
         return (gap, speed[j]) if j >= 0 and gap < sensing_range else (sensing_range, v_b)
 
-    rows = []
+    values = []  # the rows one after another (numpy reads one flat list faster than a list of rows)
     for i, v_b in enumerate(best_speed, start=1):
         lane = nb.lane[i]
         front, front_gap, rear, rear_gap = nb.front[i], nb.front_gap[i], nb.rear[i], nb.rear_gap[i]
-        row = [speed[i], v_b, lane, y[i] - (lane + 0.5) * lane_width]  # road.lane_center
-        row += seen(front[lane], front_gap[lane], v_b)
+        values += (speed[i], v_b, lane, y[i] - (lane + 0.5) * lane_width)  # road.lane_center
+        values += seen(front[lane], front_gap[lane], v_b)
         for step in _SIDE_STEPS:  # a side lane that is not there, or seen to end, reads as zeros
             side = lane + step
             if 0 <= side < n_lanes and lane_ends[side] - x[i] > sensing_range:
-                row.append(1.0)
-                row += seen(rear[side], rear_gap[side], v_b)
-                row += seen(front[side], front_gap[side], v_b)
+                values.append(1.0)
+                values += seen(rear[side], rear_gap[side], v_b)
+                values += seen(front[side], front_gap[side], v_b)
             else:
-                row += (0.0, 0.0, 0.0, 0.0, 0.0)
-        rows.append(row)
+                values += (0.0, 0.0, 0.0, 0.0, 0.0)
     # Rounding to float32 first, then clipping to the float32 bounds, gives the same values
     # as clipping first: rounding keeps order, and the bounds are float32 numbers.
-    views = np.array(rows, dtype=np.float32).reshape(-1, MV_OBS_SIZE)
+    views = np.array(values, dtype=np.float32).reshape(-1, MV_OBS_SIZE)
     low, high = bounds
     np.maximum(views, low, out=views)
     return np.minimum(views, high, out=views)
