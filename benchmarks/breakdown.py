@@ -24,7 +24,7 @@ from pathlib import Path
 PARTS = [  # (part, pattern a frame of the stack matches), first match wins
     ("reset (new world, scenario draw)", r"\.reset \(mixed_traffic"),
     ("physics: pymunk Space.step", r"Space\.step \(|pymunk/space\.py"),
-    ("physics: tyre forces", r"tyre_updates"),
+    ("physics: tyre forces", r"tyre_update"),
     ("physics: state read, command write (batch API)", r"World\.(kinematics|state|step|_learn)|_Batch|pymunk/batch"),
     ("low-level control (PID loops)", r"control\.py"),
     ("neighbours", r"neighbours\.py"),
