@@ -43,20 +43,51 @@ MODES = ("sync", "async")
 
 
 class _InfoMixin:
-    """Batch infos whose values change type across sub-envs.
+    """Batch infos whose values change type across sub-envs, and batch them faster.
 
     Gymnasium types an info's batch array by the first sub-env that reports it, so an MV's
     ``changing_to`` (a lane, or None when it is not changing lanes) read as an int array
     fails on the None of the next sub-env, and a float after an int would be truncated. The
     array is widened first: to float for a float after ints, else to an object array.
+
+    Otherwise this is Gymnasium 1.x's ``VectorEnv._add_info``, the same arrays and ``_key``
+    masks, but a mask is made only when a key is new (Gymnasium makes one for every key at
+    every step and drops it: 27 ``numpy.zeros`` calls a step without the MVs' infos, a
+    quarter of a sync step on paper-two-lane).
     """
 
     def _add_info(self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int) -> dict[str, Any]:
         for key, value in env_info.items():
-            array = vector_infos.get(key)
-            if isinstance(array, np.ndarray) and not isinstance(value, dict) and not _fits(array, value):
-                vector_infos[key] = _widened(array, value)
-        return super()._add_info(vector_infos, env_info, env_num)
+            if key == "final_obs":  # Gymnasium keeps these unbatched, in an object array
+                array = vector_infos.get(key)
+                if array is None:
+                    array = np.full(self.num_envs, fill_value=None, dtype=object)
+                array[env_num] = value
+            elif isinstance(value, dict):
+                array = self._add_info(vector_infos.get(key, {}), value, env_num)
+            else:
+                array = vector_infos.get(key)
+                if array is None:
+                    array = _batch_array(value, self.num_envs)
+                elif isinstance(array, np.ndarray) and not _fits(array, value):
+                    array = _widened(array, value)
+                array[env_num] = value
+            mask_key = f"_{key}"
+            mask = vector_infos.get(mask_key)
+            if mask is None:
+                mask = np.zeros(self.num_envs, dtype=np.bool_)
+            mask[env_num] = True
+            vector_infos[key], vector_infos[mask_key] = array, mask
+        return vector_infos
+
+
+def _batch_array(value: Any, num_envs: int) -> np.ndarray:
+    """A new batch array for an info's value, typed as Gymnasium types it."""
+    if type(value) in (int, float, bool) or issubclass(type(value), np.number):
+        return np.zeros(num_envs, dtype=type(value))
+    if isinstance(value, np.ndarray):  # every sub-env's of the same shape
+        return np.zeros((num_envs, *value.shape), dtype=value.dtype)
+    return np.full(num_envs, fill_value=None, dtype=object)
 
 
 def _fits(array: np.ndarray, value: Any) -> bool:
