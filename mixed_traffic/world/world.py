@@ -100,7 +100,9 @@ def _collect_dead_spaces() -> None:
     after 30 steps: chipmunk's contact buffers, pools and spatial index). Resident memory
     grew 5 kB a reset over 4,000 resets; a full collection takes about 12 ms (a reset 6 ms),
     so one every 16 or more worlds, not every reset. (One every 64 worlds made resident
-    memory grow 6 kB a reset over 2,000 paper-two-lane resets: not done.)
+    memory grow 6 kB a reset over 2,000 paper-two-lane resets: not done.) A world closed
+    with :meth:`World.close`, as the env closes its own, is freed at once and never counts
+    here; this is for worlds that are only dropped.
     """
     global _collect_at
     if len(_spaces) >= _collect_at:
