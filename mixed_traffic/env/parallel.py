@@ -28,6 +28,10 @@ by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
         actions = env.with_mv_actions(observations, ego=4)
         observations, rewards, terminations, truncations, infos = env.step(actions)
 
+``env.world`` is this episode's :class:`~mixed_traffic.world.world.World`; the next
+``reset()`` (or ``close()``) closes it and frees its pymunk objects at once, so read what
+you need of it before then (``env.snapshot()`` gives arrays that stay valid).
+
 Version history: v0, first release.
 """
 
