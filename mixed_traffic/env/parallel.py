@@ -30,7 +30,7 @@ by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
 
 ``env.world`` is this episode's :class:`~mixed_traffic.world.world.World`; the next
 ``reset()`` (or ``close()``) closes it and frees its pymunk objects at once, so read what
-you need of it before then (``env.snapshot()`` gives arrays that stay valid).
+you need of it before then (a snapshot from ``env.snapshot()`` holds copies and stays valid).
 
 Version history: v0, first release.
 """
