@@ -148,3 +148,40 @@ def test_without_mv_infos_the_trajectories_are_the_same_and_infos_have_no_mvs():
     without = run_vector(envs, 9, actions)
     for a, b in zip(with_mvs, without, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def _assert_same_batch(ours, theirs, path="infos"):
+    assert type(ours) is type(theirs), path
+    if isinstance(ours, dict):
+        assert ours.keys() == theirs.keys(), path
+        for key in ours:
+            _assert_same_batch(ours[key], theirs[key], f"{path}[{key!r}]")
+    elif isinstance(ours, np.ndarray):
+        assert ours.dtype == theirs.dtype and ours.shape == theirs.shape, path
+        if ours.dtype == object:
+            for a, b in zip(ours, theirs, strict=True):
+                _assert_same_batch(a, b, path)
+        else:
+            assert ours.tobytes() == theirs.tobytes(), path
+    else:
+        assert ours == theirs, path
+
+
+def test_infos_batch_as_gymnasiums_own_add_info_does():
+    # Ours re-implements gymnasium.vector.VectorEnv._add_info (faster, and widening arrays);
+    # where no value changes type across sub-envs, the batch must be Gymnasium's, key for
+    # key and dtype for dtype, every MV's info included.
+    envs = mixed_traffic.vector_env(3, "dense-highway")
+    sub_envs = [mixed_traffic.ego_env("dense-highway") for _ in range(3)]
+    env_infos = [env.reset(seed=4)[1] for env in sub_envs]  # the same episode thrice
+    keys = 0
+    for action in actions_for(1, 20)[:, 0]:
+        ours, theirs = {}, {}
+        for i in (0, 2):  # sub-env 1 reports nothing this step: its masks stay False
+            ours = envs._add_info(ours, env_infos[i], i)
+            theirs = gym.vector.VectorEnv._add_info(envs, theirs, env_infos[i], i)
+        _assert_same_batch(ours, theirs)
+        keys += len(ours) + len(ours["mvs"])
+        env_infos = [env.step(int(action))[4] for env in sub_envs]
+    envs.close()
+    assert keys > 20 * 24  # every MV's info was batched
