@@ -118,8 +118,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self.world.close()  # free the last episode's pymunk objects now, not at a garbage collection
         self.world = World(s.road)
         starts = [(s.ego.lane, s.ego.x, s.ego.speed)] + [(mv.lane, mv.x, mv.speed) for mv in s.mvs]
-        for lane, x, speed in starts:  # y: road.lane_center(lane), without numpy
-            self.world.add_vehicle(s.vehicle, x, float((lane + 0.5) * s.road.lane_width), speed)
+        for lane, x, speed in starts:
+            self.world.add_vehicle(s.vehicle, x, float(s.road.lane_center(lane)), speed)
         self.controller = LowLevelController(self.world)
         for policy in self.mv_policies.values():
             if hasattr(policy, "reset"):
@@ -131,8 +131,6 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self._set_driver(mv.name, mv.driver)
         self._obstacles = lane_end_obstacles(s.road).tolist()  # rows of x, y, length, width
         self._obstacle_speed = [0.0] * len(self._obstacles)  # [m/s] lane ends stand still
-        self._lengths = [s.vehicle.length] * len(starts)  # [m] every vehicle's
-        self._widths = [s.vehicle.width] * len(starts)
         self._inflow = InflowQueue(schedule(s, self.np_random))
         self.agents = list(self._names)
         self.decisions = 0
@@ -154,14 +152,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
             return 0
         arrivals = self._inflow.admit(now, self.world.state(), s.road, s.vehicle.length)
         for a in arrivals:
-            self.world.add_vehicle(s.vehicle, a.x, float((a.lane + 0.5) * s.road.lane_width), a.speed)
+            self.world.add_vehicle(s.vehicle, a.x, float(s.road.lane_center(a.lane)), a.speed)
             self.controller.add_vehicle(a.speed)
             self._names.append(a.name)
             self._drivers.append(a.driver)
             self._best_speed.append(a.best_speed)
             self._crashed.append(False)
-            self._lengths.append(s.vehicle.length)
-            self._widths.append(s.vehicle.width)
             self._set_driver(a.name, a.driver)
             self.agents.append(a.name)
         return len(arrivals)
@@ -232,7 +228,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
     def _observe(self, contacts, lateral: list[int]):
         s, road = self.scenario, self.scenario.road
         k = self.world.kinematics()
-        nb = find_neighbours(k.x, k.y, self._lengths, self._widths, road, self._obstacles)
+        nb = find_neighbours(k.x, k.y, self.world.lengths, self.world.widths, road, self._obstacles)
         seen_speed = k.speed + self._obstacle_speed  # what drivers see: lane ends too, standing, after the vehicles
         names = self._names
         hit_by = [[] for _ in names]

@@ -59,6 +59,8 @@ class Road:
 
     def lane_center(self, lane):
         """[m] y of the centre of ``lane`` (int or array)."""
+        if type(lane) is int:  # a float without numpy's calls, the same value
+            return (lane + 0.5) * self.lane_width
         return (np.asarray(lane) + 0.5) * self.lane_width
 
     def lane_of(self, y):

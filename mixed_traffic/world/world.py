@@ -155,6 +155,8 @@ class World:
         _spaces.add(self.space)
         self.space.gravity = (0.0, 0.0)
         self.specs: list[VehicleSpec] = []
+        self.lengths: list[float] = []  # [m] each vehicle's, from its spec
+        self.widths: list[float] = []
         self.steer: list[float] = []  # [rad] each vehicle's front-wheel angle
         self.throttle: list[float] = []  # in [-1, 1]; negative brakes
         self.steps = 0
@@ -163,7 +165,6 @@ class World:
         self._contacts: list[Contact] = []
         self._kinematics: Kinematics | None = None  # read once a step, when first asked for
         self._state: VehicleState | None = None  # the same as arrays, when asked for
-        self._sizes: np.ndarray | None = None  # (2, n) every vehicle's length and width
         self._records: list[int] | None = None  # each vehicle's first float in pymunk's body order
         self._in_order = False  # whether those are 0, 5, 10, ...: the vehicles first, as added
         self._read = _Batch(_READ)
@@ -208,9 +209,11 @@ class World:
         self._index_of[shape] = index
         self._bodies.append(body)
         self.specs.append(spec)
+        self.lengths.append(spec.length)
+        self.widths.append(spec.width)
         self.steer.append(0.0)
         self.throttle.append(0.0)
-        self._kinematics = self._state = self._records = self._sizes = None
+        self._kinematics = self._state = self._records = None
         return index
 
     def _on_vehicles(self, arbiter: pymunk.Arbiter, space, data) -> None:
@@ -243,10 +246,8 @@ class World:
     def state(self) -> VehicleState:
         """The state now as (n,) numpy arrays, with every vehicle's length and width."""
         if self._state is None:
-            if self._sizes is None:  # changes only when a vehicle is added
-                self._sizes = np.array([[s.length for s in self.specs], [s.width for s in self.specs]], dtype=float)
-            rows = np.array(self.kinematics()[:6], dtype=float).reshape(6, -1)  # one call, not six
-            self._state = VehicleState(*rows, *self._sizes)
+            rows = np.array([*self.kinematics()[:6], self.lengths, self.widths], dtype=float).reshape(8, -1)  # one call
+            self._state = VehicleState(*rows)
         return self._state
 
     def _learn_native_order(self) -> None:
