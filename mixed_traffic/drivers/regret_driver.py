@@ -124,40 +124,39 @@ class RegretDriver:
         return side_advantages(obs, self.params, self.sensing_range)
 
     def act(self, obs: np.ndarray) -> int:
-        obs = obs.tolist() if isinstance(obs, np.ndarray) else list(obs)  # plain floats: cheaper to index
-        lane = int(round(float(obs[_LANE])))
+        # Plain floats from here on: cheaper to index, and round() of a float is an int.
+        obs = obs.tolist() if isinstance(obs, np.ndarray) else [float(v) for v in obs]
+        lane = round(obs[_LANE])
         if self.target_lane is None and is_blocked(obs, self.sensing_range):
             advantages = self.lane_change_advantage(obs)
             side = max(advantages, key=advantages.get, default=None)
             if side is not None and advantages[side] > 0.0:
                 self.target_lane = lane + _SIDES[side][0]
         lateral = self._lateral(obs, lane)
-        return action_index(lateral, self._longitudinal(obs))
+        return action_index(lateral, self._longitudinal(obs, lane))
 
-    def _lateral(self, obs: np.ndarray, lane: int) -> int:
+    def _lateral(self, obs: list[float], lane: int) -> int:
         lateral, self.target_lane = lane_change_step(obs, lane, self.target_lane)
         return lateral
 
-    def _longitudinal(self, obs: np.ndarray) -> int:
-        v, v_b = float(obs[_SPEED]), float(obs[_BEST_SPEED])
-        gap, speed = self._gap(obs[_LEADER_GAP]), float(obs[_LEADER_SPEED])
-        wanted = idm_acceleration(v, v_b, gap, speed, self.idm)
-        lane = int(round(float(obs[_LANE])))
-        if self.target_lane is not None and self.target_lane != lane:
-            _, exists, _, _, front_gap, front_speed = _SIDES["left" if self.target_lane > lane else "right"]
+    def _longitudinal(self, obs: list[float], lane: int) -> int:
+        v, v_b = obs[_SPEED], obs[_BEST_SPEED]
+        wanted = idm_acceleration(v, v_b, self._gap(obs[_LEADER_GAP]), obs[_LEADER_SPEED], self.idm)
+        target_lane = self.target_lane
+        if target_lane is not None and target_lane != lane:
+            _, exists, _, _, front_gap, front_speed = _SIDES["left" if target_lane > lane else "right"]
             if obs[exists] > 0.5:
-                gap, speed = self._gap(obs[front_gap]), float(obs[front_speed])
-                wanted = min(wanted, idm_acceleration(v, v_b, gap, speed, self.idm))
+                wanted = min(wanted, idm_acceleration(v, v_b, self._gap(obs[front_gap]), obs[front_speed], self.idm))
         # Error feedback: deliver IDM's acceleration on average with three levels.
         a = self.acceleration
         target = wanted + self._accel_remainder
         level = ACCELERATE if target > a / 2 else BRAKE if target < -a / 2 else HOLD
-        delivered = (level - 1) * a
-        self._accel_remainder = min(max(target - delivered, -a), a)
+        remainder = target - (level - 1) * a
+        remainder = -a if -a > remainder else remainder  # (comparisons: what max/min give, cheaper)
+        self._accel_remainder = a if a < remainder else remainder
         return level
 
     def _gap(self, gap: float) -> float | None:
         if gap >= observed_range(self.sensing_range):
             return None
-        gap = float(gap)
         return 0.0 if 0.0 > gap else gap
