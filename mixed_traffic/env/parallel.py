@@ -17,7 +17,10 @@ rewards and infos are read from the world's state and the contacts it recorded.
 The episode ends for everybody when the ego's ends: *terminated* on an ego collision
 (with a vehicle: ``collision``; with the road edge: ``off_road``) or when the ego
 reaches the road's end; *truncated* at the time limit. MVs are truncated then, or
-terminated if they crashed themselves.
+terminated if they crashed themselves. Vehicles of a scenario's inflow are in
+``possible_agents`` from the start and join ``agents`` when they enter; one that has not
+entered when the episode ends is in no dict of that step (PettingZoo's
+``parallel_api_test`` warns that not every possible agent was terminated or truncated).
 
 To drive only the ego, fill the MVs' actions from their policies (``RegretDriver``
 by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
