@@ -140,6 +140,33 @@ def test_vehicles_that_enter_get_every_dict_from_their_first_step(recwarn):
     assert not [m for m in messages if "Live agent" in m or "dead last turn" in m], messages
 
 
+def test_nobody_enters_at_the_step_that_ends_the_episode():
+    env = mixed_traffic.parallel_env("dense-highway")
+    rng = np.random.default_rng(0)
+    observations, _ = env.reset(seed=0)
+    ends_with_an_arrival_due = 0
+    for _ in range(120):  # episodes; random ego actions end most of them early, in a crash
+        while env.agents:
+            before = set(env.agents)
+            observations, rewards, terminations, truncations, infos = env.step(
+                env.with_mv_actions(observations, ego=int(rng.integers(9)))
+            )
+        for step_dict in (observations, rewards, terminations, truncations, infos):
+            assert set(step_dict) <= before, "a vehicle entered at the last step"
+        ends_with_an_arrival_due += env._inflow.due(env.decisions * env.scenario.decision_period)
+        observations, _ = env.reset()
+    assert ends_with_an_arrival_due >= 10  # the case was there to be tested
+
+
+def test_the_pettingzoo_api_test_sees_every_agent_live_when_it_has_dicts(recwarn):
+    env = mixed_traffic.parallel_env("dense-highway")
+    for i, agent in enumerate(env.possible_agents):  # actions that end an episode as a vehicle is due to enter
+        env.action_space(agent).seed(6000 + i)
+    parallel_api_test(env, num_cycles=150)
+    messages = [str(w.message) for w in recwarn]
+    assert not [m for m in messages if "Live agent" in m or "dead last turn" in m], messages
+
+
 @pytest.mark.parametrize("name", ["paper-random", "dense-highway"])
 def test_a_randomised_scenario_replays_a_seed_exactly(name):
     parallel_seed_test(lambda: mixed_traffic.parallel_env(name), num_cycles=60)

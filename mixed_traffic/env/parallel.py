@@ -18,9 +18,10 @@ The episode ends for everybody when the ego's ends: *terminated* on an ego colli
 (with a vehicle: ``collision``; with the road edge: ``off_road``) or when the ego
 reaches the road's end; *truncated* at the time limit. MVs are truncated then, or
 terminated if they crashed themselves. Vehicles of a scenario's inflow are in
-``possible_agents`` from the start and join ``agents`` when they enter; one that has not
-entered when the episode ends is in no dict of that step (PettingZoo's
-``parallel_api_test`` warns that not every possible agent was terminated or truncated).
+``possible_agents`` from the start and join ``agents`` when they enter, never at the step
+that ends the episode; one that has not entered by then is in no dict of that step
+(PettingZoo's ``parallel_api_test`` warns that not every possible agent was terminated or
+truncated).
 
 To drive only the ego, fill the MVs' actions from their policies (``RegretDriver``
 by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
@@ -60,7 +61,6 @@ from mixed_traffic.world.world import World
 
 EGO = "ego"
 LATERAL_NAMES = {act.LEFT: "left", act.KEEP: "keep", act.RIGHT: "right"}
-END_INFO_KEYS = {"collision": "collision", "off_road": "off_road", "road_end": "reached_end"}  # terminate_on -> info
 
 
 def _is_int(a) -> bool:
@@ -139,7 +139,9 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self.decisions = 0
         self._period, self._max_decisions = s.decision_period, s.max_decisions  # read at every step
         self._crashed = [False] * len(starts)
-        observations, _, infos = self._observe(contacts=[], lateral=[act.KEEP] * len(starts))
+        hit_by, off_road = self._hits([])
+        ends = self._ego_ends(hit_by, off_road)
+        observations, _, infos = self._observe([], hit_by, off_road, ends, [act.KEEP] * len(starts))
         return observations, infos
 
     def _set_driver(self, name: str, driver) -> None:
@@ -184,13 +186,16 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self.controller.apply(v_y, a_x, s.dt)
             contacts.extend(self.world.step(s.dt))
         self.decisions += 1
-        entered = self._admit_inflow()
-        lateral += [act.KEEP] * entered
-        observations, rewards, infos = self._observe(contacts, lateral)
-        ego_info = infos[EGO]
-        ego_done = any(ego_info[END_INFO_KEYS[reason]] for reason in s.terminate_on)
+        hit_by, off_road = self._hits(contacts)
+        ends = self._ego_ends(hit_by, off_road)
+        ego_done = any(ends[reason] for reason in s.terminate_on)
         out_of_time = self.decisions >= self._max_decisions and not ego_done
         over = ego_done or out_of_time
+        entered = 0 if over else self._admit_inflow()  # nobody enters on the step that ends the episode
+        hit_by += [[] for _ in range(entered)]
+        off_road += [False] * entered
+        lateral += [act.KEEP] * entered
+        observations, rewards, infos = self._observe(contacts, hit_by, off_road, ends, lateral)
         terminations = {EGO: ego_done}
         truncations = {EGO: out_of_time}
         for name, crashed in zip(self._names[1:], self._crashed[1:], strict=True):
@@ -228,11 +233,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
     # --- reading the world -------------------------------------------------------------
 
-    def _observe(self, contacts, lateral: list[int]):
-        s, road = self.scenario, self.scenario.road
-        k = self.world.kinematics()
-        nb = find_neighbours(k.x, k.y, self.world.lengths, self.world.widths, road, self._obstacles)
-        seen_speed = k.speed + self._obstacle_speed  # what drivers see: lane ends too, standing, after the vehicles
+    def _hits(self, contacts) -> tuple[list[list[str]], list[bool]]:
+        """For every vehicle on the road: the agents it hit in these contacts, and whether it touched the edge."""
         names = self._names
         hit_by = [[] for _ in names]
         off_road = [False] * len(names)
@@ -242,6 +244,21 @@ class MixedTrafficParallelEnv(ParallelEnv):
             else:
                 hit_by[c.a].append(names[c.b])
                 hit_by[c.b].append(names[c.a])
+        return hit_by, off_road
+
+    def _ego_ends(self, hit_by: list[list[str]], off_road: list[bool]) -> dict[str, bool]:
+        """For each way the ego's episode can end (the reasons of ``terminate_on``), whether it has now."""
+        reached_end = self.world.kinematics().x[0] >= self.scenario.road.length
+        return {"collision": bool(hit_by[0]), "off_road": off_road[0], "road_end": reached_end}
+
+    def _observe(self, contacts, hit_by: list[list[str]], off_road: list[bool], ends: dict[str, bool], lateral):
+        """Observations, rewards and infos now; ``hit_by``, ``off_road`` (one per vehicle) and ``ends``:
+        this step's, from :meth:`_hits` and :meth:`_ego_ends`."""
+        s, road = self.scenario, self.scenario.road
+        k = self.world.kinematics()
+        nb = find_neighbours(k.x, k.y, self.world.lengths, self.world.widths, road, self._obstacles)
+        seen_speed = k.speed + self._obstacle_speed  # what drivers see: lane ends too, standing, after the vehicles
+        names = self._names
         if contacts:
             self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by, strict=True)]
 
@@ -265,8 +282,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
             front_gap, rel_speed = math.inf, 0.0
         ego_x, ego_y = k.x[0], k.y[0]
         lane_offset = ego_y - (lane + 0.5) * road.lane_width  # road.lane_center
-        collision = bool(hit_by[0])
-        parts = reward_parts(collision or off_road[0], speed[0], lane_offset, front_gap, rel_speed, s.reward)
+        collision = ends["collision"]
+        parts = reward_parts(collision or ends["off_road"], speed[0], lane_offset, front_gap, rel_speed, s.reward)
         rewards = dict.fromkeys(names, 0.0)
         rewards[EGO] = total_reward(parts, s.reward)
 
@@ -294,8 +311,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
             EGO: {
                 "collision": collision,
                 "collided_with": hit_by[0],
-                "off_road": off_road[0],
-                "reached_end": ego_x >= road.length,
+                "off_road": ends["off_road"],
+                "reached_end": ends["road_end"],
                 "speed": speed[0],
                 "progress": ego_x / road.length,
                 "x": ego_x,
