@@ -15,7 +15,8 @@ this script measures, on one part, what it would give and whether it keeps every
    scenarios, two seeds each) with the Python code and again with the C substep, and
    compares every position, velocity, observation, reward, termination and info: they
    must be identical bit for bit.
-3. It times the loop of ``benchmarks/speed.py`` (``ego_env``, per CPU second) both ways.
+3. It times the loop of ``benchmarks/speed.py`` (``ego_env``, per CPU second) both ways,
+   in alternation, and gives the medians.
 
 The C substep is installed by replacing ``LowLevelController.apply`` (which then runs the
 kernel and leaves the world's new velocities and forces in its write buffer) and
@@ -23,8 +24,8 @@ kernel and leaves the world's new velocities and forces in its write buffer) and
 
 Run::
 
-    python benchmarks/compiled.py                    # check 1,500 decisions a run, then time 4 s each way
-    python benchmarks/compiled.py --decisions 300 --seconds 2 --json compiled.json
+    python benchmarks/compiled.py                    # check 1,500 decisions a run, then 5 x 2 s each way
+    python benchmarks/compiled.py --decisions 300 --rounds 3 --json compiled.json
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import statistics
 import sys
 import tempfile
 import time
@@ -266,16 +268,21 @@ def reference_runs(decisions: int) -> dict[str, list]:
     return runs
 
 
-def timed(seconds: float, warmup: float, scenarios: list[tuple[str, str]]) -> dict[str, float]:
-    return {
-        label: speed.measure(speed.ego_env_stepper(path), seconds, warmup, clock="cpu")[0] for label, path in scenarios
-    }
+def timed(module, seconds: float, warmup: float, scenario: str, rounds: int) -> tuple[float, float]:
+    """Median decisions per CPU second (Python, C substep), measured in alternation, ``rounds`` each."""
+    python, compiled = [], []
+    for _ in range(rounds):  # alternating: this machine's speed swings from minute to minute
+        python.append(speed.measure(speed.ego_env_stepper(scenario), seconds, warmup, clock="cpu")[0])
+        with compiled_substep(module):
+            compiled.append(speed.measure(speed.ego_env_stepper(scenario), seconds, warmup, clock="cpu")[0])
+    return statistics.median(python), statistics.median(compiled)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--decisions", type=int, default=1500, help="decisions a reference run (default 1500)")
-    parser.add_argument("--seconds", type=float, default=4.0, help="CPU seconds per timing (default 4)")
+    parser.add_argument("--seconds", type=float, default=2.0, help="CPU seconds per timing (default 2)")
+    parser.add_argument("--rounds", type=int, default=5, help="timings each way, alternating (default 5)")
     parser.add_argument("--warmup", type=float, default=1.0, help="warm-up seconds before each timing")
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
@@ -293,15 +300,15 @@ def main() -> None:
         twenty = Path(folder) / "twenty-mv.toml"
         twenty.write_text(speed.twenty_mv_toml(), encoding="utf-8")
         scenarios = [("paper-two-lane", "paper-two-lane"), ("twenty-mv", str(twenty))]
-        python_rate = timed(args.seconds, args.warmup, scenarios)
-        with compiled_substep(module):
-            compiled_rate = timed(args.seconds, args.warmup, scenarios)
+        python_rate, compiled_rate = {}, {}
+        for label, path in scenarios:
+            python_rate[label], compiled_rate[label] = timed(module, args.seconds, args.warmup, path, args.rounds)
 
     print(f"{'scenario':<16}{'Python /s':>11}{'C substep /s':>14}{'saved a decision':>18}")
     for label, _ in scenarios:
         saved = 1e6 / python_rate[label] - 1e6 / compiled_rate[label]
         print(f"{label:<16}{python_rate[label]:>11,.0f}{compiled_rate[label]:>14,.0f}{saved:>15.1f} us")
-    print("(ego_env decisions per CPU second, the loop of benchmarks/speed.py)")
+    print(f"(ego_env decisions per CPU second, the loop of benchmarks/speed.py; medians of {args.rounds}, alternating)")
     if args.json:
         figures = {"time": time.time(), "identical": not differ, "differ": differ, "records": records}
         figures.update(python=python_rate, compiled=compiled_rate)
