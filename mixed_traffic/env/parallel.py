@@ -281,7 +281,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         if front_gap > s.ego_sensing_range:
             front_gap, rel_speed = math.inf, 0.0
         ego_x, ego_y = k.x[0], k.y[0]
-        lane_offset = ego_y - (lane + 0.5) * road.lane_width  # road.lane_center
+        lane_offset = ego_y - road.lane_center(lane)
         collision = ends["collision"]
         parts = reward_parts(collision or ends["off_road"], speed[0], lane_offset, front_gap, rel_speed, s.reward)
         rewards = dict.fromkeys(names, 0.0)
