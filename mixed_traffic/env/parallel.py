@@ -21,7 +21,8 @@ terminated if they crashed themselves. Vehicles of a scenario's inflow are in
 ``possible_agents`` from the start and join ``agents`` when they enter, never at the step
 that ends the episode; one that has not entered by then is in no dict of that step
 (PettingZoo's ``parallel_api_test`` warns that not every possible agent was terminated or
-truncated).
+truncated). After a seeded reset, an entering vehicle's action space is seeded as it enters,
+from the seed and its index in ``possible_agents``, so seeded sampling replays for it too.
 
 To drive only the ego, fill the MVs' actions from their policies (``RegretDriver``
 by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
@@ -116,6 +117,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
+        self._space_seed = seed  # entrants' action spaces are seeded from it (see _admit_inflow)
         s = self.scenario = self.template.draw(self.np_random)
         if self._last is not None:
             self.world.close()  # free the last episode's pymunk objects now, not at a garbage collection
@@ -165,7 +167,21 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self._crashed.append(False)
             self._set_driver(a.name, a.driver)
             self.agents.append(a.name)
+            if self._space_seed is not None:
+                self._seed_entrant_space(a.name)
         return len(arrivals)
+
+    def _seed_entrant_space(self, name: str) -> None:
+        """Seed an entering vehicle's action space from the reset's seed and its agent index.
+
+        A user (or PettingZoo's ``parallel_seed_test``) seeds the spaces of the agents present
+        after ``reset(seed=...)``; a vehicle that enters later could not be seeded then. Its
+        space is seeded as it enters, from a stream of its own (the seed and its index in
+        ``possible_agents``), so two envs reset with one seed sample the same actions for it.
+        The env's own generator is not touched: episodes are the same with or without this.
+        """
+        stream = np.random.SeedSequence([self._space_seed, self.possible_agents.index(name)])
+        self._action_spaces[name].seed(int(stream.generate_state(1)[0]))
 
     def with_mv_actions(self, observations: dict, ego: int | None = None) -> dict[str, int]:
         """An action for every live MV from its policy in ``mv_policies``, plus the ego's."""

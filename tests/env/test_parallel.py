@@ -29,8 +29,26 @@ def test_pettingzoo_parallel_api():
     parallel_api_test(mixed_traffic.parallel_env(), num_cycles=300)
 
 
-def test_pettingzoo_parallel_seed():
-    parallel_seed_test(lambda: mixed_traffic.parallel_env())
+@pytest.mark.parametrize("name", mixed_traffic.builtin_names())
+def test_pettingzoo_parallel_seed_on_every_scenario(name):
+    parallel_seed_test(lambda: mixed_traffic.parallel_env(name), num_cycles=120)
+
+
+def test_entering_vehicles_sample_the_same_actions_after_one_seed():
+    """PettingZoo's seed test seeds only the agents present at reset; entrants are seeded as they enter."""
+    envs = [mixed_traffic.parallel_env("dense-highway") for _ in range(2)]
+    for env in envs:
+        env.reset(seed=3)
+    at_reset, entrants = set(envs[0].agents), set()
+    samples = [[], []]
+    while envs[0].agents:
+        entrants |= set(envs[0].agents) - at_reset
+        for env, drawn in zip(envs, samples, strict=True):
+            drawn.append({a: int(env.action_space(a).sample()) for a in env.agents if a not in at_reset})
+        for env in envs:
+            env.step({a: 4 for a in env.agents})
+    assert entrants, "nobody entered: the case is not exercised"
+    assert samples[0] == samples[1]
 
 
 def random_rollout(env, seed, steps):
