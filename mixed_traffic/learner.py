@@ -41,6 +41,14 @@ from mixed_traffic.scenario import Scenario
 
 ENTRY_POINT_GROUP = "mixed_traffic.learners"
 
+# Matrix products give the same bits on every x86-64 CPU: torch's CPU builds multiply
+# through MKL, which picks its code by processor (AVX-512 on one, AVX2 on another, other
+# code again on AMD), and a last-bit difference in a Q-value changes a greedy action and
+# then the whole run. MKL's "compatible" branch is the same code everywhere (about 15%
+# slower training). It must be set before MKL's first product; a user who sets MKL_CBWR
+# (AUTO: fastest) keeps theirs. See docs/reproducibility.md.
+os.environ.setdefault("MKL_CBWR", "COMPATIBLE")
+
 
 class CheckpointError(RuntimeError):
     """A checkpoint that cannot be read: missing, truncated, corrupted or of another learner."""
