@@ -24,6 +24,7 @@ full garbage collection.
 from __future__ import annotations
 
 import gc
+import importlib.metadata
 import math
 import weakref
 from dataclasses import dataclass
@@ -31,11 +32,36 @@ from typing import NamedTuple
 
 import numpy as np
 import pymunk
-from pymunk._chipmunk_cffi import ffi, lib
-from pymunk.batch import BodyFields
 
 from mixed_traffic.world.road import Road
 from mixed_traffic.world.vehicle import VehicleSpec, make_body, tyre_updates
+
+# The world reads and writes bodies through pymunk's batch API and its cffi module, whose
+# layout is pymunk's own business: which releases give the layout below is checked once,
+# here, by _check_batch_layout (pymunk 7.3 has the same names but another field order).
+SUPPORTED_PYMUNK = ">=7.4,<7.5"
+
+
+class PymunkVersionError(ImportError):
+    """The installed pymunk does not read and write bodies the way the world expects."""
+
+
+def _unsupported(why: str) -> PymunkVersionError:
+    try:
+        installed = importlib.metadata.version("pymunk")
+    except importlib.metadata.PackageNotFoundError:
+        installed = getattr(pymunk, "version", "unknown")
+    return PymunkVersionError(
+        f"mixed-traffic needs pymunk {SUPPORTED_PYMUNK} (installed: {installed}): {why}; "
+        f'install a supported release, for example pip install "pymunk{SUPPORTED_PYMUNK}"'
+    )
+
+
+try:
+    from pymunk._chipmunk_cffi import ffi, lib
+    from pymunk.batch import BodyFields
+except ImportError as error:
+    raise _unsupported(f"its batch API is not there ({error})") from None
 
 VEHICLE = 1  # pymunk collision types
 EDGE = 2
@@ -87,8 +113,11 @@ class VehicleState(NamedTuple):
 _spaces: weakref.WeakSet[pymunk.Space] = weakref.WeakSet()  # every space not yet freed, dead or alive
 _COLLECT_AT_LEAST = 16  # spaces; see _collect_dead_spaces
 _collect_at = _COLLECT_AT_LEAST
-_GET = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")  # pymunk's batch iterators
-_SET = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+try:
+    _GET = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")  # pymunk's batch iterators
+    _SET = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+except (AttributeError, ffi.error) as error:
+    raise _unsupported(f"its batch iterators are not there ({error})") from None
 
 
 def _collect_dead_spaces() -> None:
@@ -145,6 +174,32 @@ class _Batch:
         self.values[0 : len(values)] = values
         self.writes.num = 0  # pymunk's setter reads from the start, counting up
         lib.cpSpaceEachBody(space._space, _SET, self.data)
+
+
+def _check_batch_layout() -> None:
+    """Read and write one known body through the batch API; raise PymunkVersionError if the
+    fields are not where the world reads and writes them (run once, at import: ~50 us)."""
+    space = pymunk.Space()
+    body = pymunk.Body(2.0, 3.0)
+    body.position, body.angle, body.velocity = (11.0, 12.0), 0.25, (13.0, 14.0)
+    space.add(body, pymunk.Circle(body, 1.0))
+    read = _Batch(_READ).read(space)
+    ids = _Batch(BodyFields.BODY_ID).read_ints(space)
+    if body.id not in ids or len(read) != 5 * len(ids):
+        raise _unsupported(f"a batch read of {len(ids)} bodies gave {len(read)} floats, not 5 a body")
+    record = read[5 * ids.index(body.id) : 5 * ids.index(body.id) + 5]
+    if record != [0.25, 11.0, 12.0, 13.0, 14.0]:
+        raise _unsupported(f"a body with angle 0.25, position (11, 12), velocity (13, 14) read as {record}")
+    write = _Batch(_WRITE, 5 * len(ids))
+    values = [0.0] * (5 * len(ids))
+    values[5 * ids.index(body.id) : 5 * ids.index(body.id) + 5] = [21.0, 22.0, 0.5, 23.0, 24.0]
+    write.write(space, values)
+    written = [*body.velocity, body.angular_velocity, *body.force]
+    if written != [21.0, 22.0, 0.5, 23.0, 24.0]:
+        raise _unsupported(f"writing velocity (21, 22), spin 0.5, force (23, 24) gave {written}")
+
+
+_check_batch_layout()
 
 
 class World:
