@@ -139,8 +139,11 @@ def torch_threads(threads: int):
         torch.set_num_threads(before)
 
 
-def read_checkpoint(path: str | os.PathLike) -> Any:
-    """``torch.load(path, weights_only=True)``, with one clear error for any bad file."""
+def read_checkpoint(
+    path: str | os.PathLike, advice: str = "delete it to start afresh, or restore it from a copy"
+) -> Any:
+    """``torch.load(path, weights_only=True)``, with one clear error for any bad file; ``advice``
+    ends the error for a corrupted file (what the reader can do about it)."""
     import pickle
     import zipfile
 
@@ -151,12 +154,11 @@ def read_checkpoint(path: str | os.PathLike) -> Any:
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:
         return torch.load(path, weights_only=True, map_location="cpu")
-    except (RuntimeError, EOFError, ValueError, OSError, pickle.UnpicklingError, zipfile.BadZipFile) as error:
+    except OSError as error:  # the file is there but cannot be read (permissions, a failing disk)
+        raise CheckpointError(f"checkpoint {path} cannot be read: {error.strerror or error}") from None
+    except (RuntimeError, EOFError, ValueError, pickle.UnpicklingError, zipfile.BadZipFile) as error:
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise CheckpointError(
-            f"checkpoint {path} is truncated or corrupted ({reason[:200]}); "
-            "delete it to start afresh, or restore it from a copy"
-        ) from None
+        raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({reason[:200]}); {advice}") from None
 
 
 def learner_names() -> list[str]:

@@ -30,17 +30,28 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
+import threading
 import time
-from dataclasses import asdict, dataclass, field
+from contextlib import contextmanager
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import mixed_traffic
+from mixed_traffic import provenance
 from mixed_traffic.actions import HOLD, KEEP, action_index
-from mixed_traffic.fileio import atomic_write, atomic_write_text
-from mixed_traffic.learner import Learner, Transition, make_learner, read_checkpoint, torch_threads
+from mixed_traffic.fileio import FolderBusy, FolderLock, atomic_write, atomic_write_text, naming, remove_temporaries
+from mixed_traffic.learner import (
+    CheckpointError,
+    Learner,
+    Transition,
+    make_learner,
+    read_checkpoint,
+    torch_threads,
+)
 
 EVAL_SEED_BASE = 1_000_000_000
 TRAIN_SEED_STRIDE = 100_000
@@ -189,8 +200,39 @@ def _sub_env_info(infos: dict, i: int) -> dict[str, Any]:
     }
 
 
+RUN_FILES = ("run.json", "epochs.jsonl", "evals.jsonl", "checkpoint.pt", "model.pt", "summary.json")
+RECORD_FILES = ("epochs.jsonl", "evals.jsonl")
+# What decides the records: a resumed run must be given the same, or its records would mix two runs.
+RECORD_SHAPING = (
+    "agent",
+    "scenario",
+    "seed",
+    "num_envs",
+    "eval_every",
+    "eval_episodes",
+    "options",
+    "threads",
+    "vector_mode",
+)
+CONFIG_DEFAULTS = {
+    f.name: f.default if f.default is not MISSING else f.default_factory()
+    for f in fields(RunConfig)
+    if f.default is not MISSING or f.default_factory is not MISSING
+}
+START_AFRESH = "delete checkpoint.pt and resume with --resume to train again from epoch 0"
+
+
+class RunInterrupted(RunError):
+    """SIGINT or SIGTERM stopped a run at a safe point, after saving its checkpoint."""
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
+
+
 class Run:
-    """One training run in one folder."""
+    """One training run in one folder, which it locks (:class:`~mixed_traffic.fileio.FolderLock`)
+    from construction until :meth:`run` returns or :meth:`close`."""
 
     def __init__(self, folder: str | os.PathLike, config: RunConfig, resume: bool = False, progress: bool = False):
         self.folder = Path(folder)
@@ -214,53 +256,164 @@ class Run:
             )
         self.loop = {
             "epochs_done": 0,
-            "offsets": {"epochs.jsonl": 0, "evals.jsonl": 0},
+            "offsets": {name: 0 for name in RECORD_FILES},  # bytes of each record file the checkpoint has seen
+            "lines": {name: 0 for name in RECORD_FILES},  # and their records
             "wall_seconds": 0.0,
             "cpu_seconds": 0.0,
             "collisions": 0,
             "off_roads": 0,
             "last_eval_return": None,
         }
-        if resume:
-            self._resume()
-        else:
-            self._start()
+        self.environment = provenance.environment()
+        self._stop: int | None = None  # the signal that asked the run to stop at the next safe point
+        if resume and not self.folder.is_dir():
+            raise RunError(f"nothing to resume in {self.folder}: no such folder (start without --resume)")
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise naming(error, self.folder) from None
+        self._lock = FolderLock(self.folder)
+        try:
+            self._lock.acquire()
+        except FolderBusy as busy:
+            raise RunError(f"{busy}: a run folder takes one trainer at a time; wait for it to end or stop it") from None
+        try:
+            for path in remove_temporaries(self.folder):
+                log.info("removed %s, left by a killed write", path)
+            if resume:
+                self._resume()
+            else:
+                self._start()
+        except BaseException:
+            self.close()
+            raise
         self._saved_at = time.perf_counter()
+        self._saved_epochs: int | None = None  # epochs_done at the last checkpoint this process wrote
+
+    def close(self) -> None:
+        """Release the folder's lock (:meth:`run` does it when it returns or raises)."""
+        self._lock.release()
 
     def _start(self) -> None:
-        if self.checkpoint.exists() or (self.folder / "epochs.jsonl").exists():
-            raise RunError(f"{self.folder} already holds a run; resume it with --resume or choose another --out")
-        self.folder.mkdir(parents=True, exist_ok=True)
-        write_json(self.folder / "run.json", asdict(self.config))
+        held = [name for name in RUN_FILES if (self.folder / name).exists()]
+        if held:
+            raise RunError(
+                f"{self.folder} already holds a run ({', '.join(held)}); "
+                "resume it with --resume or choose another --out"
+            )
+        write_json(self.folder / "run.json", {**asdict(self.config), "environment": self.environment})
 
     def _resume(self) -> None:
-        if not self.checkpoint.exists():
-            raise RunError(f"nothing to resume in {self.folder}: no checkpoint.pt (start without --resume)")
-        asked = json.loads((self.folder / "run.json").read_text())
-        asked.setdefault("num_envs", 1)  # runs from before num_envs
-        for key in ("agent", "scenario", "seed", "num_envs"):
-            if asked.get(key) != getattr(self.config, key):
+        run_json = self.folder / "run.json"
+        held = [name for name in RUN_FILES if (self.folder / name).exists()]
+        if not held:
+            raise RunError(f"nothing to resume in {self.folder}: no run.json (start without --resume)")
+        try:
+            asked = json.loads(run_json.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise RunError(
+                f"cannot resume {self.folder}: {run_json} is missing (it holds {', '.join(held)}); "
+                "restore it from a copy, or start afresh with another --out"
+            ) from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise RunError(f"cannot resume {self.folder}: {run_json} is not valid JSON ({error})") from None
+        if not isinstance(asked, dict):
+            raise RunError(f"cannot resume {self.folder}: {run_json} is not a JSON object")
+        self._check_settings(asked)
+        if self.checkpoint.exists():
+            saved = read_checkpoint(self.checkpoint, advice=f"restore it from a copy, or {START_AFRESH}")
+            try:
+                self.learner.load_state_dict(saved["learner"])
+                loop = saved["loop"]
+                loop.setdefault("lines", {})  # checkpoints from before the line counts
+            except (KeyError, TypeError, ValueError, RuntimeError) as error:
+                raise CheckpointError(
+                    f"checkpoint {self.checkpoint} does not fit a {self.config.agent} run ({error}); {START_AFRESH}"
+                ) from None
+            self._check_records(loop)
+            self.loop = loop
+            log.info("resuming %s at epoch %d", self.folder, loop["epochs_done"])
+        else:  # killed before its first checkpoint, or the checkpoint deleted: the run starts again
+            for name in RECORD_FILES:
+                self._cut(name, 0)
+            for name in ("model.pt", "summary.json"):
+                (self.folder / name).unlink(missing_ok=True)
+            log.warning("no checkpoint.pt in %s: training it again from epoch 0", self.folder)
+        if self.config.epochs > asked.get("epochs", 0):
+            (self.folder / "summary.json").unlink(missing_ok=True)  # rewritten when the longer run ends
+        write_json(run_json, {**asdict(self.config), "environment": asked.get("environment", self.environment)})
+
+    def _check_settings(self, asked: dict) -> None:
+        """Refuse a resume whose settings would change the records; ``epochs`` may only grow."""
+        for key in RECORD_SHAPING:
+            before = asked.get(key, CONFIG_DEFAULTS.get(key))  # runs from before a setting had its default
+            now = json.loads(json.dumps(getattr(self.config, key)))  # as run.json holds it
+            if before != now:
                 raise RunError(
-                    f"{self.folder} holds a run with {key} = {asked.get(key)!r}, not {getattr(self.config, key)!r}"
+                    f"{self.folder} holds a run with {key} = {before!r}, not {now!r}: resume it with the "
+                    "settings in its run.json, or train into another --out"
                 )
-        saved = read_checkpoint(self.checkpoint)
-        self.learner.load_state_dict(saved["learner"])
-        self.loop = saved["loop"]
-        for name, size in self.loop["offsets"].items():  # drop what the checkpoint had not seen
+        if self.config.epochs < asked.get("epochs", 0):
+            raise RunError(
+                f"{self.folder} holds a run of {asked['epochs']} epochs: resuming may keep or grow that, "
+                f"not shrink it to {self.config.epochs}"
+            )
+        if asked.get("environment") not in (None, self.environment):
+            changed = _differences(asked["environment"], self.environment)
+            log.warning("resuming %s in another environment than it started in: %s", self.folder, "; ".join(changed))
+
+    def _check_records(self, loop: dict) -> None:
+        """Check each record file against what the checkpoint saw of it (bytes, whole lines,
+        records), then cut what it had not seen; refuse what cannot be repaired."""
+        for name, size in loop["offsets"].items():
             path = self.folder / name
+            expected = loop["lines"].get(name, loop["epochs_done"] if name == "epochs.jsonl" else None)
+            try:
+                with open(path, "rb") as handle:
+                    seen = handle.read(size)
+            except FileNotFoundError:
+                seen = b""
+            except OSError as error:
+                raise naming(error, path) from None
+            problem = None
+            if len(seen) < size:
+                problem = f"it holds {len(seen)} bytes of the {size} the checkpoint has seen"
+            elif size and not seen.endswith(b"\n"):
+                problem = "the last record the checkpoint has seen is not whole"
+            else:
+                lines = seen.splitlines()
+                broken = next((i for i, line in enumerate(lines) if not _is_record(line)), None)
+                if broken is not None:
+                    problem = f"line {broken + 1} is not a whole JSON record"
+                elif expected is not None and len(lines) != expected:
+                    problem = f"it holds {len(lines)} records where the checkpoint has seen {expected}"
+            if problem:
+                raise RunError(
+                    f"cannot resume {self.folder}: {path} does not match checkpoint.pt ({problem}); "
+                    f"restore the file from a copy, or {START_AFRESH}"
+                )
+            self._cut(name, size)  # drop what the checkpoint had not seen
+
+    def _cut(self, name: str, size: int) -> None:
+        path = self.folder / name
+        try:
             if path.exists() and path.stat().st_size > size:
                 with open(path, "r+b") as handle:
                     handle.truncate(size)
-        write_json(self.folder / "run.json", asdict(self.config))
-        log.info("resuming %s at epoch %d", self.folder, self.loop["epochs_done"])
+        except OSError as error:
+            raise naming(error, path) from None
 
     def _append(self, name: str, records: list[dict]) -> None:
         path = self.folder / name
-        with open(path, "a", encoding="utf-8") as handle:
-            for record in records:
-                handle.write(json.dumps(record) + "\n")
-            handle.flush()  # against a killed process; no fsync: a flush to disk every epoch costs more than it buys
-        self.loop["offsets"][name] = path.stat().st_size
+        try:
+            with open(path, "a", encoding="utf-8") as handle:
+                for record in records:
+                    handle.write(json.dumps(record) + "\n")
+                handle.flush()  # against a killed process; no fsync: one every epoch costs more than it buys
+            self.loop["offsets"][name] = path.stat().st_size
+        except OSError as error:  # a full disk: what was written past the offset is cut on resume
+            raise naming(error, path) from None
+        self.loop["lines"][name] = self.loop["lines"].get(name, 0) + len(records)
 
     def _save_checkpoint(self) -> None:
         import torch
@@ -268,6 +421,7 @@ class Run:
         state = {"learner": self.learner.state_dict(full=True), "loop": self.loop}
         atomic_write(self.checkpoint, lambda handle: torch.save(state, handle), sync=False)
         self._saved_at = time.perf_counter()
+        self._saved_epochs = self.loop["epochs_done"]
 
     def evaluate(self, epoch: int) -> list[dict]:
         records = []
@@ -283,35 +437,82 @@ class Run:
         return records
 
     def run(self) -> dict:
+        """Train to ``config.epochs`` and return the summary. SIGINT or SIGTERM (in the main
+        thread) stop the run at the next safe point, the end of a round, with a checkpoint
+        saved: :class:`RunInterrupted` (a second SIGINT stops at once, as a kill would)."""
         cfg = self.config
         bar = None
-        if self.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(
-                total=cfg.epochs,
-                initial=self.loop["epochs_done"],
-                desc=f"{cfg.agent} seed {cfg.seed}",
-                unit="epoch",
-                dynamic_ncols=True,
-            )
-        if cfg.num_envs > 1:
-            from gymnasium.vector import AutoresetMode
-
-            self.envs = mixed_traffic.vector_env(
-                cfg.num_envs, cfg.scenario, cfg.vector_mode, mv_infos=False, autoreset_mode=AutoresetMode.DISABLED
-            )
         try:
-            with torch_threads(cfg.threads):
-                while self.loop["epochs_done"] < cfg.epochs:
-                    self._one_round(bar)
+            with self._stopping_on_signals():
+                if self.progress:
+                    from tqdm import tqdm
+
+                    bar = tqdm(
+                        total=cfg.epochs,
+                        initial=self.loop["epochs_done"],
+                        desc=f"{cfg.agent} seed {cfg.seed}",
+                        unit="epoch",
+                        dynamic_ncols=True,
+                    )
+                if cfg.num_envs > 1:
+                    from gymnasium.vector import AutoresetMode
+
+                    self.envs = mixed_traffic.vector_env(
+                        cfg.num_envs,
+                        cfg.scenario,
+                        cfg.vector_mode,
+                        mv_infos=False,
+                        autoreset_mode=AutoresetMode.DISABLED,
+                    )
+                with torch_threads(cfg.threads):
+                    while self.loop["epochs_done"] < cfg.epochs:
+                        self._one_round(bar)
+                        if self._stop is not None and self.loop["epochs_done"] < cfg.epochs:
+                            self._stopped()
+                if bar is not None:
+                    bar.close()
+                    bar = None
+                return self._finish()
         finally:
             if bar is not None:
                 bar.close()
             if self.envs is not None:
                 self.envs.close()
                 self.envs = None
-        return self._finish()
+            self.close()
+
+    def _stopped(self) -> None:
+        if self._saved_epochs != self.loop["epochs_done"]:
+            self._save_checkpoint()
+        name = signal.Signals(self._stop).name
+        raise RunInterrupted(
+            f"stopped by {name} after epoch {self.loop['epochs_done']} of {self.config.epochs}, "
+            f"checkpoint saved: resume with --resume (in {self.folder})",
+            self._stop,
+        )
+
+    @contextmanager
+    def _stopping_on_signals(self):
+        """SIGINT and SIGTERM ask the run to stop at the next safe point (signal handlers can
+        only be set from the main thread: elsewhere the signals keep their handlers)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        caught = (signal.SIGINT, signal.SIGTERM)
+
+        def stop(signum, frame):
+            if signum == signal.SIGINT and self._stop == signal.SIGINT:
+                raise KeyboardInterrupt  # asked twice: at once, as after a kill (resume is exact)
+            self._stop = self._stop or signum
+
+        before = {signum: signal.getsignal(signum) for signum in caught}
+        for signum in caught:
+            signal.signal(signum, stop)
+        try:
+            yield
+        finally:
+            for signum, handler in before.items():
+                signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
     def _one_round(self, bar) -> None:
         """num_envs epochs (fewer in the last round): one on the env, or one per sub-env."""
@@ -376,6 +577,7 @@ class Run:
             "cpu_seconds": round(loop.get("cpu_seconds", 0.0), 3),  # this process's: what the wall time is when idle
             "device": cfg.device,
             "version": mixed_traffic.__version__,
+            "environment": self.environment,
         }
         write_json(self.folder / "summary.json", summary)
         return summary
@@ -394,6 +596,23 @@ def train(
     """Train ``agent`` and return its summary; see the module docstring for the folder."""
     config = RunConfig(agent=agent, scenario=scenario, epochs=epochs, seed=seed, **settings)
     return Run(folder, config, resume=resume, progress=progress).run()
+
+
+def _is_record(line: bytes) -> bool:
+    try:
+        return isinstance(json.loads(line), dict)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return False
+
+
+def _differences(before, now, prefix: str = "") -> list[str]:
+    """``key: before -> now`` for each leaf of two nested dicts that differs."""
+    if not (isinstance(before, dict) and isinstance(now, dict)):
+        return [] if before == now else [f"{prefix or 'environment'}: {before!r} -> {now!r}"]
+    changed = []
+    for key in sorted(set(before) | set(now), key=str):
+        changed += _differences(before.get(key), now.get(key), f"{prefix}.{key}" if prefix else str(key))
+    return changed
 
 
 def write_json(path: Path, data) -> None:

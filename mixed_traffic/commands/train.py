@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import errno
 import json
+import sys
 
 from mixed_traffic.cli import CommandError
 
 
 def cmd_train(args) -> int:
     from mixed_traffic.learner import CheckpointError, learner_names
-    from mixed_traffic.training import RunError, train
+    from mixed_traffic.training import RunError, RunInterrupted, train
 
     if args.agent not in learner_names():
         raise CommandError(f"unknown agent {args.agent!r}; installed learners: {', '.join(learner_names())}")
@@ -29,10 +31,32 @@ def cmd_train(args) -> int:
             num_envs=args.num_envs,
             vector_mode=args.vector_mode,
         )
+    except RunInterrupted as stopped:
+        return _stopped(str(stopped), 128 + stopped.signum)
+    except KeyboardInterrupt:
+        return _stopped(f"interrupted: {args.out} is as its last checkpoint left it; resume with --resume", 130)
     except (RunError, CheckpointError) as error:
         raise CommandError(str(error)) from None
+    except OSError as error:
+        raise CommandError(os_error_line(error)) from None
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def os_error_line(error: OSError) -> str:
+    """A failed read or write as one line: the file, the cause, and the way on."""
+    from mixed_traffic.fileio import describe
+
+    if error.errno == errno.ENOSPC:
+        return f"{describe(error)}: free some space, then run the command again with --resume"
+    if error.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+        return f"{describe(error)}: choose a folder this user can write to"
+    return describe(error)
+
+
+def _stopped(line: str, code: int) -> int:
+    print(f"mixed-traffic: {line}", file=sys.stderr)
+    return code
 
 
 def require_matplotlib() -> None:
