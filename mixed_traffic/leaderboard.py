@@ -2,7 +2,11 @@
 
 Only complete deployment results of one suite go on the board (a narrowed run is a quick
 look, not a score). A submission's training-track results (``NAME.training.json``), when
-present, add its measured training collisions. The page is one static file: the data,
+present, add its measured training collisions. Before anything is written, every complete
+results file is checked: its figures against its own records
+(:func:`~mixed_traffic.benchmark.results.results_problem`), its name against its file name
+and its submission folder, and the folder's files against the hash it records; one bad
+file and nothing is written (:class:`Refused`). The page is one static file: the data,
 a sortable table, the per-scenario breakdown and the plot of collision ratio against mean
 return (inline SVG) are all inside it, and it fetches nothing.
 """
@@ -11,12 +15,16 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from mixed_traffic.benchmark.results import dumps, read_results
+from mixed_traffic.benchmark.results import ResultsError, dumps, first_difference, read_results, results_problem
 from mixed_traffic.benchmark.scoring import RANKING_RULE, rank_key
+from mixed_traffic.benchmark.submission import SubmissionError, link_problem, load_submission
 from mixed_traffic.fileio import atomic_write
+
+__all__ = ["Board", "Entry", "Refused", "build", "first_difference", "load_board", "stored_results", "verify_one"]
 
 PROVENANCE_KEYS = ("commit", "package_version")  # differ between checkouts, not between evaluations
 COLUMNS = (  # (key in overall, heading, format)
@@ -43,28 +51,94 @@ class Board:
     suite: str
     entries: tuple[Entry, ...]  # in rank order
     skipped: tuple[str, ...]  # "file: why" for results left off the board
+    refused: tuple[str, ...] = ()  # "file: why" for results that do not check out; build writes nothing
+
+
+class Refused(ValueError):
+    """Results files that do not check out; ``problems`` holds one line per file."""
+
+    def __init__(self, problems: tuple[str, ...]):
+        super().__init__(f"{len(problems)} results file(s) refused: {problems[0]}")
+        self.problems = problems
 
 
 def is_timing(path: Path) -> bool:
     return path.name.endswith(".timing.json")
 
 
+def claimed_name(path: Path) -> str:
+    """The submission name a results file's name stands for: ``NAME.json``, ``NAME.training.json``."""
+    return path.name.removesuffix(".json").removesuffix(".training")
+
+
+def _track_of(path: Path) -> str:
+    return "training" if path.name.endswith(".training.json") else "deployment"
+
+
+def identity_problem(path: Path, data: dict, root: str | Path) -> str | None:
+    """Why the results ``data`` (read from ``path``) are not those of the submission they name, as it is
+    now in ``root/submissions``: the file's name, the track, the folder and the hash of its files."""
+    name = data["submission"]["name"]
+    if name != claimed_name(path) or data["track"] != _track_of(path):
+        wanted = f"{name}.json" if data["track"] == "deployment" else f"{name}.training.json"
+        return f"holds {data['track']} results of {name!r}, which go in {wanted} and nowhere else"
+    folder = Path(root) / "submissions" / name
+    try:
+        now = load_submission(folder).files_sha256  # its name is its folder's, or it raises
+    except SubmissionError as error:
+        return f"its submission folder does not check out: {error}"
+    recorded = data["submission"]["files_sha256"]
+    if now != recorded:
+        return (
+            f"the files of {folder} are not those evaluated (files_sha256 {recorded[:12]}..., "
+            f"the folder now {now[:12]}...): evaluate it again"
+        )
+    return None
+
+
+def check_file(path: Path, data, root: str | Path) -> str | None:
+    """Why a results file does not check out (its figures, its name, its folder), or None."""
+    return results_problem(data) or identity_problem(path, data, root)
+
+
+def read_checked(path: Path, root: str | Path) -> tuple[dict | None, str | None]:
+    """``(results, None)`` for a file that checks out, else ``(None, why not)``."""
+    try:
+        data = read_results(path)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, ResultsError) as error:
+        return None, f"unreadable ({error})"
+    problem = check_file(path, data, root)
+    return (None, problem) if problem else (data, None)
+
+
 def load_board(root: str | Path = "leaderboard") -> Board:
     results_dir = Path(root) / "results"
-    deployment, training, skipped = {}, {}, []
+    deployment, training, skipped, refused = {}, {}, [], []
+    holders: dict[tuple[str, str], str] = {}  # (name, track), letter case aside -> the file that holds it
     for path in sorted(results_dir.glob("*.json")):
         if is_timing(path):
             continue
         try:
             data = read_results(path)
-        except (OSError, json.JSONDecodeError) as error:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             skipped.append(f"{path.name}: unreadable ({error})")
             continue
-        if not data.get("complete"):
+        except ResultsError as error:
+            refused.append(f"{path.name}: {error}")
+            continue
+        problem = check_file(path, data, root)
+        if problem is None and not data["complete"]:
             skipped.append(f"{path.name}: narrowed run (--scenarios/--episodes), not a full-suite result")
             continue
-        name = data["submission"]["name"]
-        (training if data.get("track") == "training" else deployment)[name] = data
+        if problem is None:
+            key = (data["submission"]["name"].casefold(), data["track"])
+            other = holders.setdefault(key, path.name)
+            if other != path.name:
+                problem = f"a second file claiming {data['submission']['name']!r}: {other} holds it"
+        if problem:
+            refused.append(f"{path.name}: {problem}")
+            continue
+        (training if data["track"] == "training" else deployment)[data["submission"]["name"]] = data
     suites = {d["suite"] for d in deployment.values()}
     suite = max(suites) if suites else "v1"
     entries = []
@@ -74,7 +148,7 @@ def load_board(root: str | Path = "leaderboard") -> Board:
             continue
         entries.append(Entry(name, data, training.get(name)))
     entries.sort(key=lambda e: rank_key(e.results))
-    return Board(suite, tuple(entries), tuple(skipped))
+    return Board(suite, tuple(entries), tuple(skipped), tuple(refused))
 
 
 def _fmt(value: float, kind: str) -> str:
@@ -95,7 +169,7 @@ def markdown(board: Board) -> str:
     lines = [
         "# Leaderboard",
         "",
-        f"Suite **{board.suite}**, deployment track (greedy policies). {RANKING_RULE}",
+        f"Suite **{escape_markdown(board.suite)}**, deployment track (greedy policies). {RANKING_RULE}",
         "Collision ratio: episodes ending in an ego collision / episodes, with its 95% interval;",
         "the protocol, seeds and every metric are defined in `docs/benchmark.md`. Training collisions:",
         "the training-safety track, where the harness trains the learner itself and counts.",
@@ -110,7 +184,7 @@ def markdown(board: Board) -> str:
     for rank, e in enumerate(board.entries, start=1):
         o = e.results["overall"]
         low, high = o["collision_ratio_ci95"]
-        cells = [str(rank), e.name]
+        cells = [str(rank), escape_markdown(e.name)]
         for key, _, kind in COLUMNS:
             text = _fmt(o[key], kind)
             cells.append(f"{text} [{_fmt(low, 'pct')}, {_fmt(high, 'pct')}]" if key == "collision_ratio" else text)
@@ -118,22 +192,25 @@ def markdown(board: Board) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "## Per scenario: collision ratio / mean return", ""]
     scenarios = list(board.entries[0].results["scenarios"]) if board.entries else []
-    lines.append("| Submission | " + " | ".join(scenarios) + " |")
+    lines.append("| Submission | " + " | ".join(escape_markdown(n) for n in scenarios) + " |")
     lines.append("|---|" + "---|" * len(scenarios))
     for e in board.entries:
         cells = [
             f"{_fmt(s['collision_ratio'], 'pct')} / {s['mean_return']:.0f}"
             for s in (e.results["scenarios"][n] for n in scenarios)
         ]
-        lines.append(f"| {e.name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {escape_markdown(e.name)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 def build(root: str | Path = "leaderboard") -> Board:
-    """Write ``README.md`` and ``index.html`` under ``root``; return the board."""
+    """Write ``README.md`` and ``index.html`` under ``root``; return the board. Raises
+    :class:`Refused`, writing nothing, if a results file does not check out."""
     from mixed_traffic.leaderboard_page import page
 
     board = load_board(root)
+    if board.refused:
+        raise Refused(board.refused)
     root = Path(root)
     atomic_write(root / "README.md", lambda h: h.write(markdown(board).encode()))
     atomic_write(root / "index.html", lambda h: h.write(page(board).encode()))
@@ -145,56 +222,69 @@ def compared(results: dict) -> dict:
     return {k: v for k, v in results.items() if k not in PROVENANCE_KEYS}
 
 
-def first_difference(a, b, path: str = "") -> str | None:
-    """Where two JSON values first differ (a key path), or None."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        for key in list(a) + [k for k in b if k not in a]:
-            if key not in a or key not in b:
-                return f"{path}.{key} (present in only one)"
-            found = first_difference(a[key], b[key], f"{path}.{key}")
-            if found:
-                return found
-        return None
-    if isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            return f"{path} (length {len(a)} vs {len(b)})"
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            found = first_difference(x, y, f"{path}[{i}]")
-            if found:
-                return found
-        return None
-    return None if a == b else f"{path}: stored {dumps(a)[:60]}, now {dumps(b)[:60]}"
-
-
 def escape(text) -> str:
+    """``text`` safe in HTML text and in a quoted attribute."""
     return html.escape(str(text), quote=True)
 
 
+MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]()<>#+!|~&])")
+
+
+def escape_markdown(text) -> str:
+    """``text`` safe in a Markdown table cell: one line, markup characters backslash-escaped
+    (CommonMark renders ``\\X`` as ``X`` for punctuation), so no link, image, HTML or cell break."""
+    flat = "".join(c if c.isprintable() else " " for c in str(text))
+    return MARKDOWN_SPECIAL.sub(r"\\\1", flat)
+
+
+def safe_link(link) -> str | None:
+    """``link`` if it is an http(s) address, else None (results that check out never hold another)."""
+    return link if link and link_problem(link) is None else None
+
+
+def _claims(path: Path) -> str | None:
+    """The submission name inside a results file, if it can be read."""
+    try:
+        data = read_results(path)
+        name = data["submission"]["name"]
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return None
+    return name if isinstance(name, str) else None
+
+
 def stored_results(root: str | Path, names: list[str] | None = None, track: str | None = None) -> list[Path]:
-    """The results files under ``root/results`` (of ``names`` only, if given), of both tracks
-    or of ``track`` ("deployment": ``NAME.json``, "training": ``NAME.training.json``)."""
+    """The results files under ``root/results`` of both tracks or of ``track`` ("deployment":
+    ``NAME.json``, "training": ``NAME.training.json``); with ``names``, every file that is named
+    for one of them or names one of them inside."""
     paths = [p for p in sorted((Path(root) / "results").glob("*.json")) if not is_timing(p)]
     if track is not None:
-        paths = [p for p in paths if p.name.endswith(".training.json") == (track == "training")]
+        paths = [p for p in paths if _track_of(p) == track]
     if names:
         wanted = set(names)
-        paths = [p for p in paths if p.name.removesuffix(".json").removesuffix(".training") in wanted]
-        found = {p.name.removesuffix(".json").removesuffix(".training") for p in paths}
+        found = set()
+        chosen = []
+        for p in paths:
+            claims = {claimed_name(p), _claims(p)} & wanted
+            if claims:
+                chosen.append(p)
+                found |= claims
+        paths = chosen
         missing = wanted - found
         if missing:
-            from mixed_traffic.benchmark import SubmissionError
-
             kind = f"{track} results" if track else "results"
             raise SubmissionError(f"no stored {kind} for {', '.join(sorted(missing))} in {Path(root) / 'results'}")
     return paths
 
 
 def verify_one(path: Path, root: str | Path, workers: int = 1, progress=lambda done, total: None) -> str | None:
-    """Re-evaluate the submission of a results file as it was run; None if the results match, else why not."""
-    from mixed_traffic.benchmark import SubmissionError, SuiteError, evaluate, get_suite, load_submission
+    """Check a results file (figures, name, the hash of its submission's files), then re-evaluate the
+    submission as it was run; None if everything matches, else why not."""
+    from mixed_traffic.benchmark import SuiteError, evaluate, get_suite
 
-    stored = read_results(path)
-    narrowed = stored.get("narrowed") or {}
+    stored, problem = read_checked(path, root)
+    if problem:
+        return problem
+    narrowed = stored["narrowed"] or {}
     try:
         submission = load_submission(Path(root) / "submissions" / stored["submission"]["name"])
         results, _ = evaluate(

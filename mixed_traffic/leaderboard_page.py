@@ -1,9 +1,13 @@
-"""The leaderboard's static page: one HTML file, its table sortable by a few lines of inline JS."""
+"""The leaderboard's static page: one HTML file, its table sortable by a few lines of inline JS.
+
+Every text from a results file is HTML-escaped where it is written, and a link becomes an
+``href`` only if it is an http(s) address; the script holds no data.
+"""
 
 from __future__ import annotations
 
 from mixed_traffic.benchmark.scoring import RANKING_RULE
-from mixed_traffic.leaderboard import COLUMNS, Board, Entry, _fmt, _training_cell, escape
+from mixed_traffic.leaderboard import COLUMNS, Board, Entry, _fmt, _training_cell, escape, safe_link
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; }
@@ -46,8 +50,8 @@ def _cell(text: str, sort, css: str = "") -> str:
 def _row(rank: int, e: Entry) -> str:
     o = e.results["overall"]
     low, high = o["collision_ratio_ci95"]
-    link = e.results["submission"].get("link")
-    name = f'<a href="{escape(link)}">{escape(e.name)}</a>' if link else escape(e.name)
+    link = safe_link(e.results["submission"].get("link"))
+    name = f'<a href="{escape(link)}" rel="nofollow noopener">{escape(e.name)}</a>' if link else escape(e.name)
     cells = [_cell(str(rank), rank), _cell(name, e.name, "name")]
     for key, _, kind in COLUMNS:
         text = escape(_fmt(o[key], kind))

@@ -3,6 +3,7 @@ import json
 from leaderboard_fixtures import write_board
 
 from mixed_traffic.benchmark import RANKING_RULE, evaluate, get_suite, load_submission, write_results
+from mixed_traffic.benchmark.scoring import score_overall, score_scenario
 from mixed_traffic.cli import main
 from mixed_traffic.leaderboard import build, load_board, stored_results, verify_one
 
@@ -35,9 +36,16 @@ def test_verify_reproduces_stored_results_and_catches_a_changed_one(tmp_path):
     path = tmp_path / "results" / "cruise.json"
     write_results(path, results)
     assert verify_one(path, tmp_path) is None
-    results["scenarios"]["paper-random"]["episode_records"]["return"][1] += 1.0
+    records = results["scenarios"]["paper-random"]["episode_records"]
+    records["return"][1] += 1.0
     write_results(path, results)
-    assert "episode_records.return[1]" in verify_one(path, tmp_path)
+    assert "figures disagree" in verify_one(path, tmp_path)  # seen without playing an episode
+    rows = [dict(zip(records, row, strict=True)) for row in zip(*records.values(), strict=True)]
+    scenario = results["scenarios"]["paper-random"]
+    scenario.update(score_scenario(rows, scenario["seeds_played"], scenario["deterministic"]))
+    results["overall"] = score_overall(results["scenarios"])
+    write_results(path, results)  # a forgery consistent with itself: only playing the episodes shows it
+    assert verify_one(path, tmp_path).startswith("results differ at .overall.mean_return")
     assert main(["leaderboard", "verify", "cruise", "--root", str(tmp_path), "--workers", "1", "--no-progress"]) == 2
 
 

@@ -15,21 +15,29 @@ options = { }                    # keyword arguments for the learner's construct
 
 Parsing here only reads the TOML and checks files: submitted code is imported and
 weights are loaded in a sandboxed worker (:mod:`mixed_traffic.benchmark.sandbox`),
-never in the harness's process.
+never in the harness's process. A submission's name is its folder's name (ASCII letters,
+digits and ``-``), and :func:`files_sha256` fingerprints the folder's files as loaded, so
+results files can be checked against the folder they came from.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 TOP_KEYS = {"name", "authors", "description", "link", "agent"}
 AGENT_KEYS = {"learner", "checkpoint", "options", "entry_point"}
 ENTRY_POINT = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9-]{0,63}")  # ASCII only: no look-alike letters, no paths
+NAME_RULE = "1 to 64 ASCII letters, digits or '-', starting with a letter or digit"
+LINK_SCHEMES = ("http", "https")
+HASH_SKIPPED = ("__pycache__",)  # folders Python writes beside imported modules
 
 
 class SubmissionError(ValueError):
@@ -47,6 +55,7 @@ class Submission:
     entry_point: str | None  # "module:Class" in the folder
     checkpoint: str | None  # file name inside the folder
     options: dict = field(default_factory=dict)
+    files_sha256: str = ""  # :func:`files_sha256` of the folder when it was loaded
 
     @property
     def checkpoint_path(self) -> Path | None:
@@ -66,7 +75,53 @@ class Submission:
             "description": self.description,
             "link": self.link,
             "agent": agent,
+            "files_sha256": self.files_sha256,
         }
+
+
+def name_problem(name) -> str | None:
+    """Why ``name`` cannot name a submission, or None."""
+    if not isinstance(name, str) or not NAME.fullmatch(name):
+        return f"a submission's name is {NAME_RULE}, got {name!r}"
+    return None
+
+
+def link_problem(link) -> str | None:
+    """Why ``link`` cannot be a submission's link ("" or an http(s) address), or None."""
+    if not isinstance(link, str):
+        return "'link' must be a string"
+    if link == "":
+        return None
+    try:
+        parts = urlsplit(link)
+    except ValueError:
+        parts = None
+    printable = link.isprintable() and not any(c.isspace() for c in link)
+    if parts is None or parts.scheme.lower() not in LINK_SCHEMES or not parts.netloc or not printable:
+        return f"'link' must be empty or an http:// or https:// address, got {link[:80]!r}"
+    return None
+
+
+def files_sha256(folder: str | Path) -> str:
+    """SHA-256 of a submission's files: of the lines ``"<sha256 of the file>  <path>\\n"``, one per
+    regular file under ``folder`` (relative POSIX paths, sorted; ``__pycache__`` and ``*.pyc`` left
+    out), which is what ``sha256sum`` prints for them. Symbolic links, other special files and
+    names with control characters or backslashes raise :class:`SubmissionError`."""
+    folder = Path(folder)
+    lines = []
+    for top, dirs, files in os.walk(folder):
+        dirs[:] = [d for d in dirs if d not in HASH_SKIPPED]
+        for entry in dirs + files:
+            path = Path(top) / entry
+            rel = path.relative_to(folder).as_posix()
+            if path.is_symlink() or not (path.is_dir() or path.is_file()):
+                raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
+            if not rel.isprintable() or "\\" in rel:
+                raise SubmissionError(f"{folder}: file name {rel!r} has a control character or a backslash")
+            if path.is_file() and not rel.endswith(".pyc"):
+                with open(path, "rb") as handle:
+                    lines.append(f"{hashlib.file_digest(handle, 'sha256').hexdigest()}  {rel}\n")
+    return hashlib.sha256("".join(sorted(lines, key=lambda line: line[66:])).encode()).hexdigest()
 
 
 def find_submission(name_or_path: str, root: str | Path = "leaderboard/submissions") -> Path:
@@ -107,6 +162,7 @@ def load_submission(folder: str | Path) -> Submission:
         entry_point=agent.get("entry_point"),
         checkpoint=agent.get("checkpoint"),
         options=dict(agent.get("options", {})),
+        files_sha256=files_sha256(folder),
     )
 
 
@@ -114,17 +170,21 @@ def _problem(data: dict, folder: Path) -> str | None:
     unknown = set(data) - TOP_KEYS
     if unknown:
         return f"unknown key(s) {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(TOP_KEYS))}"
-    if not isinstance(data.get("name"), str) or not re.fullmatch(r"[\w.-]+", data["name"]):
-        return "'name' must be a string of letters, digits, '.', '_' or '-'"
+    if name_problem(data.get("name")):
+        return f"'name' must be {NAME_RULE}, got {data.get('name')!r}"
     if not isinstance(data.get("authors", []), list) or not all(isinstance(a, str) for a in data.get("authors", [])):
         return "'authors' must be a list of strings"
-    for key in ("description", "link"):
-        if not isinstance(data.get(key, ""), str):
-            return f"'{key}' must be a string"
+    if not isinstance(data.get("description", ""), str):
+        return "'description' must be a string"
+    if link_problem(data.get("link", "")):
+        return link_problem(data.get("link", ""))
     agent = data.get("agent")
     if not isinstance(agent, dict):
         return "missing [agent] table (learner = ... or entry_point = ...)"
-    return _agent_problem(agent, folder)
+    problem = _agent_problem(agent, folder)
+    if problem is None and data["name"] != folder.name:
+        problem = f"'name' is {data['name']!r} but the folder is {folder.name!r}: a submission's name is its folder's"
+    return problem
 
 
 def _agent_problem(agent: dict, folder: Path) -> str | None:
@@ -150,3 +210,16 @@ def _agent_problem(agent: dict, folder: Path) -> str | None:
         if not path.is_file():
             return f"checkpoint {checkpoint!r} is missing from {folder}"
     return None
+
+
+def one_per_name(submissions: list[Submission]) -> None:
+    """Raise :class:`SubmissionError` if two of ``submissions`` share a name (letter case aside):
+    their results files would overwrite each other."""
+    seen: dict[str, Submission] = {}
+    for s in submissions:
+        first = seen.setdefault(s.name.casefold(), s)
+        if first is not s:
+            raise SubmissionError(
+                f"two submissions named {s.name!r} in one batch ({first.folder} and {s.folder}); "
+                "each name gets one results file"
+            )

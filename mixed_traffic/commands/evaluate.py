@@ -72,12 +72,32 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
     return out
 
 
+def _one_per_name(targets: list[str], root: str) -> None:
+    """Refuse a batch with two submissions of one name (one would overwrite the other's results);
+    a submission that does not load fails in its turn."""
+    from mixed_traffic.benchmark import SubmissionError, find_submission, load_submission
+    from mixed_traffic.benchmark.submission import one_per_name
+
+    loaded = []
+    for target in targets:
+        try:
+            loaded.append(load_submission(find_submission(target, root)))
+        except SubmissionError:
+            continue
+    try:
+        one_per_name(loaded)
+    except SubmissionError as error:
+        raise CommandError(str(error)) from None
+
+
 def cmd_evaluate(args) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise CommandError("--episodes must be at least 1")
     batch = len(args.submission) > 1
     if batch and args.out.endswith(".json"):
         raise CommandError("with several submissions, --out is a folder (each gets NAME.json there)")
+    if batch:
+        _one_per_name(args.submission, args.submissions)
     failed = 0
     for target in args.submission:
         try:

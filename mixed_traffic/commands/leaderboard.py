@@ -1,17 +1,26 @@
-"""``mixed-traffic leaderboard build | verify``: the board from the stored results, and their check."""
+"""``mixed-traffic leaderboard build | verify | hash``: the board from the stored results, their check,
+and the hash of a submission's files."""
 
 from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 from mixed_traffic.cli import CommandError
 
 
 def cmd_build(args) -> int:
-    from mixed_traffic.leaderboard import build
+    from mixed_traffic.leaderboard import Refused, build
 
-    board = build(args.root)
+    try:
+        board = build(args.root)
+    except Refused as refused:
+        for line in refused.problems:
+            print(f"mixed-traffic: error: {line}", file=sys.stderr)
+        count = len(refused.problems)
+        print(f"mixed-traffic: error: {count} results file(s) refused, nothing written", file=sys.stderr)
+        return 2
     for line in board.skipped:
         print(f"skipped {line}", file=sys.stderr)
     print(f"{len(board.entries)} submissions on the board: {args.root}/README.md, {args.root}/index.html")
@@ -50,6 +59,51 @@ def cmd_verify(args) -> int:
     return 2 if failed else 0
 
 
+def cmd_hash(args) -> int:
+    """Print the hash of submissions' files; with ``--write``, record it in their results files that
+    lack it (results written before results recorded it). A file whose hash differs is never rewritten."""
+    from mixed_traffic.benchmark import SubmissionError, read_results, write_results
+    from mixed_traffic.benchmark.results import ResultsError
+    from mixed_traffic.benchmark.submission import load_submission
+    from mixed_traffic.leaderboard import claimed_name, stored_results
+
+    root = Path(args.root)
+    try:
+        names = args.names or sorted({claimed_name(p) for p in stored_results(root)})
+        hashes = {name: load_submission(root / "submissions" / name).files_sha256 for name in names}
+        paths = stored_results(root, names) if args.write else []
+    except SubmissionError as error:
+        raise CommandError(str(error)) from None
+    for name, sha in hashes.items():
+        print(f"{sha}  {name}")
+    failed = 0
+    for path in paths:
+        try:
+            data = read_results(path)
+            submission = data["submission"]
+            stored = submission.get("files_sha256")
+            name = submission["name"]
+        except (OSError, ValueError, ResultsError, KeyError, TypeError, AttributeError) as error:
+            print(f"mixed-traffic: error: {path.name}: unreadable ({error})", file=sys.stderr)
+            failed += 1
+            continue
+        if name != claimed_name(path) or name not in hashes:
+            print(f"mixed-traffic: error: {path.name}: holds results of {name!r}, not written", file=sys.stderr)
+            failed += 1
+        elif stored is None:
+            submission["files_sha256"] = hashes[name]
+            write_results(path, data)
+            print(f"{path.name}: files_sha256 recorded")
+        elif stored != hashes[name]:
+            print(
+                f"mixed-traffic: error: {path.name}: records files_sha256 {stored[:12]}..., the folder has "
+                f"{hashes[name][:12]}...: its files changed since it was evaluated; evaluate it again",
+                file=sys.stderr,
+            )
+            failed += 1
+    return 2 if failed else 0
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("leaderboard", help="build the leaderboard, or verify its stored results")
     commands = p.add_subparsers(dest="leaderboard_command", required=True, metavar="ACTION")
@@ -67,3 +121,11 @@ def register(subparsers) -> None:
     v.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
     v.add_argument("--no-progress", action="store_true", help="no progress bar")
     v.set_defaults(func=cmd_verify)
+    h = commands.add_parser(
+        "hash",
+        help="the SHA-256 of submissions' files (results record it); --write adds it to results lacking it",
+    )
+    h.add_argument("names", nargs="*", help="submission names (default: every one with stored results)")
+    h.add_argument("--root", default="leaderboard", help="the leaderboard folder (default: leaderboard)")
+    h.add_argument("--write", action="store_true", help="record it in the results files of these that lack it")
+    h.set_defaults(func=cmd_hash)
