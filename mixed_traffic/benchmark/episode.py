@@ -10,6 +10,7 @@ from repeats.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -47,13 +48,19 @@ class _NearEgo:
         return any(now - self.last_near.get(mv, -np.inf) <= NEAR_EGO_WINDOW for mv in pair)
 
 
-def evaluate_episode(env, learner: Learner, seed: int, explore: bool = False) -> dict[str, Any]:
+def evaluate_episode(
+    env, learner: Learner, seed: int, explore: bool = False, begin: Callable[[Any], None] = lambda snapshot: None
+) -> dict[str, Any]:
     """Play one episode with env seed ``seed``; return its record (plain JSON values).
 
     Greedy by default; with ``explore`` (the training track) the learner also observes
     and updates after every decision, as in :func:`mixed_traffic.training.play_episode`.
+    ``learner`` is anything with a learner's ``act``, ``observe`` and ``update`` (the
+    benchmark passes :class:`~mixed_traffic.benchmark.sandbox.RemotePolicy`); ``begin`` is
+    called with the first snapshot, after the env's reset.
     """
     observation, info = env.reset(seed=seed)
+    begin(env.snapshot())
     trace = hashlib.sha1(np.asarray(observation, dtype=np.float32).tobytes())
     near = _NearEgo()
     near.update(env.snapshot())

@@ -34,14 +34,17 @@ Progress = Callable[[int, int], None]  # (episodes done, episodes planned)
 class Executor:
     """Runs lists of tasks for one submission; local (:class:`SandboxPool`) or on Ray."""
 
-    def __init__(self, submission: Submission, workers: int, limits: Limits, ray_address: str | bool | None):
+    def __init__(
+        self, submission: Submission, workers: int, limits: Limits, ray_address: str | bool | None, sandboxed: bool
+    ):
         self.submission, self.workers, self.limits, self.ray_address = submission, workers, limits, ray_address
+        self.sandboxed = sandboxed
         self.pool = None
         self.cpu_seconds = 0.0  # [s] the local workers' CPU time on tasks
 
     def __enter__(self) -> Executor:
         if self.ray_address is None:
-            self.pool = SandboxPool(self.submission, self.workers, self.limits)
+            self.pool = SandboxPool(self.submission, self.workers, self.limits, self.sandboxed)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -54,7 +57,7 @@ class Executor:
             return self.pool.run(tasks, on_record)
         from mixed_traffic.benchmark.ray_runner import run_on_ray
 
-        return run_on_ray(self.submission, tasks, self.limits, self.ray_address, on_record)
+        return run_on_ray(self.submission, tasks, self.limits, self.ray_address, on_record, self.sandboxed)
 
 
 def git_commit() -> str:
@@ -82,17 +85,21 @@ def evaluate(
     episodes: int | None = None,
     limits: Limits = Limits(),
     progress: Progress = lambda done, total: None,
+    sandboxed: bool = True,
 ) -> tuple[dict, dict]:
     """``(results, timing)``. ``scenarios`` / ``episodes`` narrow the run (results say so).
 
     ``ray_address``: None runs locally; True or "" starts or joins a local Ray; a string joins
-    that cluster. Raises :class:`SubmissionError` when the submission fails.
+    that cluster. Raises :class:`SubmissionError` when the submission fails, and
+    :class:`~mixed_traffic.benchmark.sandbox.SandboxUnavailable` when the policy cannot be
+    sandboxed here; ``sandboxed=False`` runs it without the sandbox, and the results
+    then say ``"sandboxed": false``.
     """
     if track not in TRACKS:
         raise SuiteError(f"unknown track {track!r}; tracks: {', '.join(TRACKS)}")
     started = time.perf_counter()
     commit = git_commit()  # of the code that runs: read before a long run, not after it
-    with Executor(submission, workers, limits, ray_address) as executor:
+    with Executor(submission, workers, limits, ray_address, sandboxed) as executor:
         if track == "deployment":
             body = _deployment(executor, suite, scenarios, episodes, progress)
         else:
@@ -107,6 +114,7 @@ def evaluate(
         "package_version": mixed_traffic.__version__,
         "commit": commit,
         "submission": submission.describe(),
+        **({} if sandboxed else {"sandboxed": False}),
         **body,
     }
     timing = {
@@ -115,6 +123,7 @@ def evaluate(
         "workers": workers,
         "worker_cpu_seconds": round(executor.cpu_seconds, 3),
         "ray": ray_address is not None,
+        "sandboxed": sandboxed,
     }
     return results, timing
 

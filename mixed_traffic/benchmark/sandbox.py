@@ -1,38 +1,75 @@
-"""Running a submission's tasks in worker processes with time and memory limits.
+"""Running a submission: trusted worker processes with the env, the policy in a sandbox apart.
 
-Each worker is a fresh process (forked from a ``forkserver`` that has imported the harness
-and nothing of the submission's) that caps its address space
-(``RLIMIT_AS``) and, before every episode, its CPU time (``RLIMIT_CPU``), then imports the
-submission's code and plays the tasks it is sent, one record per episode back to the parent.
-The parent holds a wall-clock deadline per episode. An exception in the submission, a
-worker that dies (segfault, ``os._exit``, a CPU or memory limit) or one that stops
-reporting is a :class:`SubmissionError`: the workers are killed, the harness carries on.
+Two kinds of process, and only one of them runs submitted code:
 
-This contains crashes, hangs and runaway memory; it is not a security boundary against
-deliberately hostile code (no filesystem or network isolation).
+- **Trusted workers** (forked from a ``forkserver`` that has imported the harness and
+  nothing of the submission's) build the env, step it, decide every episode's outcome and
+  write its record, and report to the harness over ``multiprocessing`` pipes.
+- **The policy process** of each worker (:class:`PolicyProcess`, running
+  :mod:`~mixed_traffic.benchmark.policy_host`) imports the submission and answers, per
+  decision, the ego's observation and the traffic snapshot with one action, in the
+  data-only messages of :mod:`~mixed_traffic.benchmark.protocol`. It runs under
+  bubblewrap (``bwrap``): no network, a read-only view of only the system libraries, the
+  Python installation, the package and the submission's files, a private ``/tmp`` as its
+  working directory, its own pid namespace (every process it starts dies with it), and
+  limits on address space, processes, file size and open files that every process it
+  starts inherits. Run as root, it gives up root for a uid of its own first.
+
+The worker holds the deadlines: a wall clock per episode (learner construction included)
+and a CPU-time limit per episode that it sets on the policy process from outside
+(``prlimit``); nothing the policy sends moves them. An exception in the submission, an
+invalid action or message, a policy process that dies (segfault, ``os._exit``, a limit)
+or one that stops replying is a :class:`SubmissionError`: the workers and their policy
+processes are killed, the harness carries on.
+
+``sandboxed=False`` runs the policy process without bubblewrap (the same protocol and
+limits, but the filesystem, network and processes of the machine are within its reach);
+results then say ``"sandboxed": false``.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import multiprocessing
+import os
 import resource
+import select
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import wait
+from pathlib import Path
 from typing import Any
 
+from mixed_traffic.benchmark import protocol
 from mixed_traffic.benchmark.submission import Submission, SubmissionError
+
+GRACE_SECONDS = 30.0  # [s] the harness waits this much longer on a worker than the worker on its policy
+SANDBOX_SUBMISSION = "/submission"  # where the policy process sees the submission's files
+
+
+class SandboxUnavailable(RuntimeError):
+    """Sandboxed evaluation asked for, but bubblewrap is missing or cannot start here."""
+
+
+class PolicyError(RuntimeError):
+    """The policy process failed: its own error, a bad message, a death or a deadline."""
 
 
 @dataclass(frozen=True)
 class Limits:
     episode_seconds: float = 120.0  # [s] wall clock per episode (or training epoch), learner construction included
-    startup_seconds: float = 300.0  # [s] wall clock for a worker to import the harness and start
-    memory_mb: int = 4096  # [MiB] address space of a worker process
-    episode_cpu_seconds: int = 120  # [s] CPU time per episode
+    startup_seconds: float = 300.0  # [s] wall clock for a policy process to start and import the harness
+    memory_mb: int = 4096  # [MiB] address space of each process of the policy
+    episode_cpu_seconds: int = 120  # [s] CPU time of the policy process per episode
+    processes: int = 64  # processes and threads the policy may run at once
+    file_mb: int = 64  # [MiB] largest file the policy may write, and the size of its /tmp
 
 
 @dataclass(frozen=True)
@@ -44,58 +81,338 @@ class Task:
     training_seed: int | None = None  # training track: one learner trained over all the seeds, exploring
 
 
-def _one_line(error: BaseException) -> str:
-    text = str(error).strip().splitlines()
-    return f"{type(error).__name__}: {text[0][:300]}" if text else type(error).__name__
+@functools.cache
+def sandbox_problem() -> str | None:
+    """Why the policy cannot be sandboxed here (one line), or None when bubblewrap works."""
+    bwrap = shutil.which("bwrap")
+    if bwrap is None:
+        return "bubblewrap (bwrap) is not installed (Debian/Ubuntu: apt-get install bubblewrap)"
+    argv = [bwrap, *_namespaces(), "--ro-bind", "/", "/", "--proc", "/proc", "--", "/bin/true"]
+    try:
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError) as error:
+        return f"bubblewrap (bwrap) cannot start: {error}"
+    if done.returncode != 0:
+        reason = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
+        return f"bubblewrap (bwrap) cannot create its namespaces here: {reason[:200]}"
+    return None
 
 
-def build_learner(submission: Submission, scenario, seed: int, load: bool = True):
-    """The submission's learner (called in a worker: this imports submitted code)."""
-    from mixed_traffic.learner import Learner, make_learner
-
-    if submission.learner:
-        learner = make_learner(submission.learner, scenario, seed=seed, **submission.options)
-    else:
-        import importlib
-
-        if submission.folder not in sys.path:
-            sys.path.insert(0, submission.folder)
-        module_name, class_name = submission.entry_point.split(":")
-        cls = getattr(importlib.import_module(module_name), class_name)
-        if not (isinstance(cls, type) and issubclass(cls, Learner)):
-            raise TypeError(f"entry point {submission.entry_point} is not a mixed_traffic.learner.Learner subclass")
-        learner = cls(scenario, seed=seed, **submission.options)
-    if load and submission.checkpoint:
-        learner.load(submission.checkpoint_path)
-    return learner
+def _namespaces() -> list[str]:
+    if os.geteuid() == 0:  # root: no user namespace, so that the policy can run as a uid of its own
+        return ["--unshare-ipc", "--unshare-pid", "--unshare-net", "--unshare-uts", "--unshare-cgroup-try"]
+    return ["--unshare-all"]
 
 
-def run_task(submission: Submission, task: Task, limit_cpu: Callable[[], None] = lambda: None):
-    """Yield the task's episode records.
+def _readable_roots() -> list[str]:
+    """What the policy process needs to see: the Python installation, its packages, this package."""
+    import mixed_traffic
+
+    paths = {sys.prefix, sys.base_prefix, sys.exec_prefix, str(Path(mixed_traffic.__file__).parent.parent)}
+    paths.update(p for p in sys.path if p and os.path.isdir(p))
+    paths.update([os.path.dirname(sys.executable), os.path.dirname(os.path.realpath(sys.executable))])
+    paths.update([os.path.realpath(p) for p in paths])
+    return sorted(p for p in paths if os.path.isdir(p))
+
+
+def _bind_arguments(paths: list[str]) -> list[str]:
+    """``--ro-bind`` for each path not inside another, its missing parents made traversable (0755)."""
+    args, bound, made = [], [], {"/"}
+    system = ["/usr", "/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives"]
+    system += ["/etc/localtime", "/etc/passwd", "/etc/group"]
+    for path in sorted(set(system) | set(paths)):
+        if not os.path.exists(path) or any(path == b or path.startswith(b.rstrip("/") + "/") for b in bound):
+            continue
+        parents = Path(path).parents
+        for parent in reversed([str(p) for p in parents]):
+            if parent not in made:
+                args += ["--perms", "0755", "--dir", parent]
+                made.add(parent)
+        args += ["--ro-bind", path, path]
+        bound.append(path)
+    for link in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
+        if os.path.islink(link):
+            args += ["--symlink", os.readlink(link), link]
+        elif os.path.isdir(link):
+            args += ["--ro-bind", link, link]
+    return args
+
+
+def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: int) -> list[str]:
+    """The ``bwrap`` command line that runs ``host`` (a command) in the policy's sandbox."""
+    env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp", "LANG": "C.UTF-8", "OMP_NUM_THREADS": "1"}
+    args = [shutil.which("bwrap") or "bwrap", *_namespaces(), "--die-with-parent", "--new-session", "--as-pid-1"]
+    args += ["--cap-drop", "ALL"]
+    if os.geteuid() == 0:
+        args += ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]  # to give up root, at once
+    args += ["--hostname", "sandbox", "--clearenv", "--info-fd", str(info_fd)]
+    for key, value in env.items():
+        args += ["--setenv", key, value]
+    args += _bind_arguments(_readable_roots())
+    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", "--dev", "/dev"]
+    args += ["--perms", "1777", "--size", str(limits.file_mb * 2**20), "--tmpfs", "/tmp", "--chdir", "/tmp"]
+    return [*args, "--", *host]
+
+
+def stage_submission(folder: str) -> str:
+    """A world-readable copy of the submission's files (links kept as links, never followed)."""
+    staged = tempfile.mkdtemp(prefix="mixed-traffic-submission-")
+    target = os.path.join(staged, "files")
+    shutil.copytree(folder, target, symlinks=True)
+    for root, _, files in os.walk(staged):
+        os.chmod(root, 0o755)
+        for name in files:
+            path = os.path.join(root, name)
+            if not os.path.islink(path):
+                os.chmod(path, 0o644)
+    return target
+
+
+class PolicyProcess:
+    """The submission's policy in its own (sandboxed) process; every reply checked, deadlines kept here."""
+
+    def __init__(self, staged: str, limits: Limits, sandboxed: bool = True):
+        self.limits = limits
+        self.deadline = time.monotonic() + limits.startup_seconds
+        self.window = limits.startup_seconds
+        to_host, self._to_host = os.pipe()
+        self._from_host, from_host = os.pipe()
+        info_read, info_write = os.pipe()
+        os.set_blocking(self._to_host, False)
+        host = [sys.executable, "-I", "-m", "mixed_traffic.benchmark.policy_host"]
+        host += ["--read-fd", str(to_host), "--write-fd", str(from_host)]
+        host += ["--memory-mb", str(limits.memory_mb), "--processes", str(limits.processes)]
+        host += ["--file-mb", str(limits.file_mb)]
+        self._scratch, self._closed = None, False
+        if sandboxed:
+            if os.geteuid() == 0:
+                host += ["--uid", str(100_000 + os.getpid())]  # a uid of its own: its process count is its own
+            argv = sandbox_command([*host, "--submission", SANDBOX_SUBMISSION], staged, limits, info_write)
+            cwd, env = "/", {}
+        else:
+            self._scratch = tempfile.mkdtemp(prefix="mixed-traffic-policy-")
+            argv, cwd = [*host, "--submission", staged], self._scratch
+            env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": self._scratch, "OMP_NUM_THREADS": "1"}
+        try:
+            self.process = subprocess.Popen(
+                argv,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                pass_fds=(to_host, from_host, info_write),
+                cwd=cwd,
+                env=env,
+                start_new_session=True,
+            )
+        except OSError as error:
+            for fd in (to_host, from_host, info_write, info_read, self._to_host, self._from_host):
+                os.close(fd)
+            raise PolicyError(f"its policy process could not start: {error}") from None
+        finally:
+            if hasattr(self, "process"):
+                for fd in (to_host, from_host, info_write):
+                    os.close(fd)
+        self._buffer = bytearray()
+        try:
+            self.pid = self.process.pid if not sandboxed else self._sandbox_pid(info_read)
+            self.request(None, "ok")  # the host's hello, once it has imported the harness
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            os.close(info_read)
+
+    def _sandbox_pid(self, fd: int) -> int | None:
+        """The policy process's pid as bubblewrap reports it (``--info-fd``)."""
+        data = b""
+        while time.monotonic() < self.deadline:
+            ready, _, _ = select.select([fd], [], [], max(0.0, self.deadline - time.monotonic()))
+            chunk = os.read(fd, 4096) if ready else b""
+            if not chunk:
+                break
+            data += chunk
+            try:
+                return int(json.loads(data)["child-pid"])
+            except (ValueError, KeyError, TypeError):
+                continue
+        return None
+
+    def start_episode(self) -> None:
+        """A new episode's deadline, and its CPU time from now."""
+        self.deadline, self.window = time.monotonic() + self.limits.episode_seconds, self.limits.episode_seconds
+        if self.pid is None:
+            return
+        try:
+            soft, hard = resource.prlimit(self.pid, resource.RLIMIT_CPU)
+            limit = math.ceil(self.cpu_seconds()) + self.limits.episode_cpu_seconds
+            resource.prlimit(self.pid, resource.RLIMIT_CPU, (min(limit, hard) if hard >= 0 else limit, hard))
+        except (OSError, ValueError):
+            pass  # it has died: the next reply says so
+
+    def cpu_seconds(self) -> float:
+        """[s] CPU time the policy process has used (its own, not its children's)."""
+        try:
+            with open(f"/proc/{self.pid}/stat", "rb") as handle:
+                fields = handle.read().rsplit(b")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError, TypeError):
+            return 0.0
+
+    def request(self, message: bytes | None, expected: str):
+        """Send ``message`` (a frame), return the value of the reply ``{expected: value}``."""
+        if message is not None:
+            if len(message) > protocol.MAX_REQUEST:
+                raise PolicyError(f"a request of {len(message)} bytes is too large for the protocol")
+            try:
+                written = os.write(self._to_host, message)
+            except (BlockingIOError, BrokenPipeError):
+                written = -1
+            if written != len(message):
+                raise PolicyError(self._death() if self.process.poll() is not None else "it stopped reading requests")
+        body = self._reply()
+        try:
+            value = protocol.parse_reply(body, expected)
+        except protocol.ProtocolError as error:
+            raise PolicyError(str(error)) from None
+        if isinstance(value, protocol.PolicyFailure):
+            raise PolicyError(str(value)[:400].splitlines()[0] if value.strip() else "it reported an empty error")
+        return value
+
+    def _reply(self) -> bytes:
+        while True:
+            if len(self._buffer) >= 4:
+                size = int.from_bytes(self._buffer[:4], "little")
+                if size > protocol.MAX_REPLY:
+                    raise PolicyError(f"it sent a malformed message ({size} bytes; at most {protocol.MAX_REPLY})")
+                if len(self._buffer) >= 4 + size:
+                    body = bytes(self._buffer[4 : 4 + size])
+                    del self._buffer[: 4 + size]
+                    return body
+            left = self.deadline - time.monotonic()
+            ready = select.select([self._from_host], [], [], max(0.0, left))[0] if left > 0 else []
+            if not ready:
+                raise PolicyError(f"it stopped responding (no reply within {self.window:g} s)")
+            chunk = os.read(self._from_host, 65536)
+            if not chunk:
+                raise PolicyError(self._death())
+            self._buffer += chunk
+
+    def _death(self) -> str:
+        try:
+            code = self.process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            return "its policy process closed its pipe"
+        signal = -code if code < 0 else code - 128 if code > 128 else 0
+        if signal == 24:  # SIGXCPU
+            return "its policy process exceeded the CPU time limit"
+        if signal:
+            return f"its policy process was killed by signal {signal}"
+        return f"its policy process exited unexpectedly (exit code {code})"
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            os.write(self._to_host, protocol.frame(b"Q"))
+        except OSError:
+            pass
+        try:
+            self.process.wait(timeout=1)
+        except subprocess.TimeoutExpired:
+            pass
+        try:
+            os.killpg(self.process.pid, 9)  # bwrap and, unsandboxed, whatever the policy started
+        except (ProcessLookupError, PermissionError):
+            pass
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait()
+        for fd in (self._to_host, self._from_host):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self._scratch:
+            shutil.rmtree(self._scratch, ignore_errors=True)
+
+
+class RemotePolicy:
+    """What :func:`~mixed_traffic.benchmark.episode.evaluate_episode` drives: a learner's calls, sent as requests.
+
+    ``observe`` keeps the transition, and the next ``act`` (or ``finish``) request carries
+    its reward and termination: one round trip per decision.
+    """
+
+    def __init__(self, process: PolicyProcess):
+        self.process = process
+        self.pending: Any = None
+
+    def start_task(self, submission: Submission, scenario: str, seed: int) -> None:
+        agent: dict[str, Any] = {"learner": submission.learner, "entry_point": submission.entry_point}
+        agent.update(checkpoint=submission.checkpoint, options=submission.options)
+        try:
+            message = protocol.json_request(b"T", {"agent": agent, "scenario": scenario, "seed": seed})
+        except (TypeError, ValueError):
+            raise PolicyError(
+                "[agent] options must be plain values (strings, numbers, booleans, arrays, tables)"
+            ) from None
+        self.process.request(message, "ok")
+
+    def begin(self, road, epoch: int | None) -> None:
+        ends = [[end.lane, end.x] for end in road.lane_ends]
+        data = {"road": [road.length, road.n_lanes, road.lane_width, road.shoulder, ends], "epoch": epoch}
+        self.pending = None
+        self.process.request(protocol.json_request(b"E", data), "ok")
+
+    def act(self, observation, snapshot, explore: bool = False) -> int:
+        transition = None
+        if self.pending is not None:
+            transition, self.pending = (self.pending.reward, self.pending.terminated), None
+        return self.process.request(protocol.encode_act(observation, snapshot, explore, transition), "action")
+
+    def observe(self, transition) -> None:
+        self.pending = transition
+
+    def update(self) -> dict:
+        return {}
+
+    def finish(self) -> None:
+        """The episode's last transition, while training."""
+        if self.pending is not None:
+            last, self.pending = self.pending, None
+            self.process.request(protocol.encode_finish(last.reward, last.terminated, last.next_observation), "ok")
+
+
+def run_task(submission: Submission, task: Task, process: PolicyProcess):
+    """Yield the task's episode records: the env here, the policy in ``process``.
 
     Deployment: one learner per task, seeded with the task's first seed, its checkpoint
-    reloaded before every episode (constructing a DDQN costs ~0.1 s, reloading 2 ms).
+    reloaded before every episode. Training: one learner over all the task's epochs.
     """
     import mixed_traffic
     from mixed_traffic.benchmark.episode import evaluate_episode
     from mixed_traffic.training import train_seed
 
     env = mixed_traffic.ego_env(task.scenario)
-    if task.training_seed is None:
-        limit_cpu()
-        learner = build_learner(submission, env.scenario, task.seeds[0], load=False)
-        for seed in task.seeds:
-            limit_cpu()
-            if submission.checkpoint:
-                learner.load(submission.checkpoint_path)
-            yield evaluate_episode(env, learner, seed)
-        return
-    learner = build_learner(submission, env.scenario, task.training_seed, load=False)
+    policy = RemotePolicy(process)
+    training = task.training_seed is not None
+    process.start_episode()  # the first episode's clock runs from the learner's construction
+    policy.start_task(submission, task.scenario, task.training_seed if training else task.seeds[0])
     for epoch, seed in enumerate(task.seeds):
-        limit_cpu()
-        learner.begin_epoch(epoch)
-        assert seed == train_seed(task.training_seed, epoch)
-        yield {"epoch": epoch, **evaluate_episode(env, learner, seed, explore=True)}
+        if epoch:
+            process.start_episode()
+        if training:
+            assert seed == train_seed(task.training_seed, epoch)
+
+        def begin(snapshot, epoch=epoch):
+            policy.begin(snapshot.road, epoch if training else None)
+
+        record = evaluate_episode(env, policy, seed, explore=training, begin=begin)
+        if training:
+            policy.finish()
+            record = {"epoch": epoch, **record}
+        yield record
 
 
 def _cpu_seconds() -> float:
@@ -103,50 +420,46 @@ def _cpu_seconds() -> float:
     return used.ru_utime + used.ru_stime
 
 
-def _worker_main(conn, submission: Submission, limits: Limits) -> None:
-    import torch
-
-    import mixed_traffic  # noqa: F401  (imported before the limit: the harness is trusted)
-
-    torch.set_num_threads(1)
-    _, hard = resource.getrlimit(resource.RLIMIT_AS)
-    memory = limits.memory_mb * 2**20
-    resource.setrlimit(resource.RLIMIT_AS, (memory, memory if hard == resource.RLIM_INFINITY else min(memory, hard)))
-
-    def limit_cpu() -> None:
-        used = resource.getrusage(resource.RUSAGE_SELF)
-        spent = int(used.ru_utime + used.ru_stime) + 1
-        hard_cpu = resource.getrlimit(resource.RLIMIT_CPU)[1]
-        soft = spent + limits.episode_cpu_seconds
-        soft = soft if hard_cpu == resource.RLIM_INFINITY else min(soft, hard_cpu)
-        resource.setrlimit(resource.RLIMIT_CPU, (soft, hard_cpu))
-
-    conn.send(("ready", None, None))
-    while True:
-        message = conn.recv()
-        if message is None:
-            return
-        task_id, task = message
-        started = _cpu_seconds()
-        try:
-            for record in run_task(submission, task, limit_cpu):
-                conn.send(("record", task_id, record))
-            conn.send(("done", task_id, _cpu_seconds() - started))
-        except BaseException as error:  # noqa: BLE001  (submitted code may raise anything)
-            conn.send(("error", task_id, _one_line(error)))
+def _worker_main(conn, submission: Submission, limits: Limits, staged: str, sandboxed: bool) -> None:
+    try:
+        process = PolicyProcess(staged, limits, sandboxed)
+    except PolicyError as error:
+        conn.send(("error", None, str(error)))
+        return
+    try:
+        conn.send(("ready", None, None))
+        while True:
+            message = conn.recv()
+            if message is None:
+                return
+            task_id, task = message
+            started = _cpu_seconds() + process.cpu_seconds()
+            try:
+                for record in run_task(submission, task, process):
+                    conn.send(("record", task_id, record))
+            except PolicyError as error:
+                conn.send(("error", task_id, str(error)))
+                return
+            conn.send(("done", task_id, _cpu_seconds() + process.cpu_seconds() - started))
+    finally:
+        process.close()
 
 
 class _Worker:
-    def __init__(self, context, submission: Submission, limits: Limits):
+    def __init__(self, context, submission: Submission, limits: Limits, staged: str, sandboxed: bool):
         self.conn, child = context.Pipe()
-        self.process = context.Process(target=_worker_main, args=(child, submission, limits), daemon=True)
+        args = (child, submission, limits, staged, sandboxed)
+        self.process = context.Process(target=_worker_main, args=args, daemon=True)
         self.process.start()
         child.close()
         self.task_id: int | None = None
         self.ready = False
-        self.deadline = time.monotonic() + limits.startup_seconds
+        self.deadline = time.monotonic() + limits.startup_seconds + GRACE_SECONDS
 
     def kill(self) -> None:
+        if self.process.is_alive():
+            self.process.terminate()  # its policy process dies with it (bwrap --die-with-parent)
+            self.process.join(timeout=5)
         if self.process.is_alive():
             self.process.kill()
         self.process.join(timeout=10)
@@ -154,29 +467,31 @@ class _Worker:
 
     def death(self) -> str:
         self.process.join(timeout=5)
-        code = self.process.exitcode
-        if code == -24:  # SIGXCPU
-            return "its worker exceeded the CPU time limit"
-        if code is not None and code < 0:
-            return f"its worker was killed by signal {-code}"
-        return f"its worker exited unexpectedly (exit code {code})"
+        return f"its worker exited unexpectedly (exit code {self.process.exitcode})"
 
 
 def _context():
     """Workers fork from a clean server process that has imported the harness (fast, thread-safe)."""
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["mixed_traffic.benchmark.sandbox", "mixed_traffic", "torch"])
+    context.set_forkserver_preload(["mixed_traffic.benchmark.sandbox", "mixed_traffic"])
     return context
 
 
 class SandboxPool:
-    """``workers`` sandboxed processes for one submission; use as a context manager."""
+    """``workers`` trusted workers, each with its policy process, for one submission; a context manager."""
 
-    def __init__(self, submission: Submission, workers: int = 1, limits: Limits = Limits()):
+    def __init__(self, submission: Submission, workers: int = 1, limits: Limits = Limits(), sandboxed: bool = True):
+        if sandboxed and sandbox_problem():
+            raise SandboxUnavailable(
+                f"cannot sandbox the submission's policy: {sandbox_problem()}; "
+                "or pass --unsandboxed to run without a sandbox (its results say so)"
+            )
         self.submission, self.limits = submission, limits
         self.context = _context()
-        self.workers = [_Worker(self.context, submission, limits) for _ in range(max(1, workers))]
-        self.cpu_seconds = 0.0  # [s] CPU time the workers spent on tasks
+        self.staged = stage_submission(submission.folder)
+        args = (self.context, submission, limits, self.staged, sandboxed)
+        self.workers = [_Worker(*args) for _ in range(max(1, workers))]
+        self.cpu_seconds = 0.0  # [s] CPU time the workers and their policies spent on tasks
 
     def __enter__(self) -> SandboxPool:
         return self
@@ -191,9 +506,12 @@ class SandboxPool:
                     worker.conn.send(None)
             except OSError:
                 pass
-            worker.process.join(timeout=2)
+            worker.process.join(timeout=3)
             worker.kill()
         self.workers = []
+        if self.staged:
+            shutil.rmtree(os.path.dirname(self.staged), ignore_errors=True)
+            self.staged = None
 
     def run(self, tasks: list[Task], on_record: Callable[[Any], None] = lambda record: None) -> list[list[dict]]:
         """Every task's records, in task order; the first failure raises :class:`SubmissionError`."""
@@ -206,7 +524,7 @@ class SandboxPool:
                     if worker.ready and worker.task_id is None and queue:
                         worker.task_id = queue.pop()
                         worker.conn.send((worker.task_id, tasks[worker.task_id]))
-                        worker.deadline = time.monotonic() + self.limits.episode_seconds
+                        worker.deadline = time.monotonic() + self.limits.episode_seconds + GRACE_SECONDS
                         running += 1
                 running -= self._collect(tasks, results, on_record)
         except SubmissionError:
@@ -222,7 +540,7 @@ class SandboxPool:
         for worker in self.workers:
             if worker.conn not in ready:
                 if time.monotonic() > worker.deadline:
-                    self._fail(worker, tasks, f"it stopped responding (no episode done in {self._window(worker)} s)")
+                    self._fail(worker, tasks, "its worker stopped responding")
                 continue
             try:
                 kind, task_id, payload = worker.conn.recv()
@@ -232,7 +550,7 @@ class SandboxPool:
                 worker.ready, worker.deadline = True, math.inf  # idle: no deadline until it has a task
             elif kind == "record":
                 results[task_id].append(payload)
-                worker.deadline = time.monotonic() + self.limits.episode_seconds
+                worker.deadline = time.monotonic() + self.limits.episode_seconds + GRACE_SECONDS
                 on_record(payload)
             elif kind == "done":
                 worker.task_id, worker.deadline = None, math.inf
@@ -241,9 +559,6 @@ class SandboxPool:
             else:
                 self._fail(worker, tasks, payload)
         return finished
-
-    def _window(self, worker: _Worker) -> float:
-        return self.limits.episode_seconds if worker.ready else self.limits.startup_seconds
 
     def _fail(self, worker: _Worker, tasks, reason: str):
         where = ""
