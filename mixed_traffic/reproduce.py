@@ -8,8 +8,14 @@ writes ``table4.json``, ``table4.md`` and the two figures.
 
 from __future__ import annotations
 
+import ctypes
 import json
+import multiprocessing
 import os
+import signal
+import sys
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +46,10 @@ class Plan:
 
 
 def _train_one(folder: str, agent: str, seed: int, plan: Plan) -> dict:
+    _die_with_parent()
+    # the parent stops the runs (forwarding SIGTERM, see reproduce); a run catches both while it trains
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     import torch
 
     # before any torch op in a forked worker: a parent's OpenMP pool does not survive fork
@@ -49,7 +59,7 @@ def _train_one(folder: str, agent: str, seed: int, plan: Plan) -> dict:
         summary = json.loads((folder_path / "summary.json").read_text())
         if summary.get("epochs") >= plan.epochs:
             return summary
-    resume = (folder_path / "checkpoint.pt").is_file()
+    resume = (folder_path / "run.json").is_file()  # without a checkpoint it trains again from epoch 0
     return train(
         folder,
         agent,
@@ -61,6 +71,26 @@ def _train_one(folder: str, agent: str, seed: int, plan: Plan) -> dict:
         eval_episodes=plan.eval_episodes,
         options={"epsilon_decay_epochs": plan.epsilon_decay_epochs},
     )
+
+
+PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+
+
+def _die_with_parent() -> None:
+    """In a worker process of the local pool: be killed (SIGKILL) when the parent dies, however
+    it dies, rather than train on alone into a folder a rerun would train into too.
+
+    Linux's parent-death signal (``prctl(PR_SET_PDEATHSIG)``); elsewhere, and on Ray (whose
+    workers multiprocessing did not start), nothing. A run killed so resumes exactly.
+    """
+    parent = multiprocessing.parent_process()
+    if parent is None or not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if not parent.is_alive():  # it died before the signal was asked for
+        os._exit(1)
 
 
 def run_folder(out: Path, agent: str, seed: int) -> Path:
@@ -82,14 +112,15 @@ def reproduce(
     jobs = [(agent, seed) for seed in plan.seeds for agent in AGENTS]
     bar = _ProgressBar(out, jobs, plan.epochs) if progress else None
     try:
-        results = run_jobs(
-            _train_one,
-            [(str(run_folder(out, a, s).resolve()), a, s, plan) for a, s in jobs],
-            workers=workers or os.cpu_count() or 1,
-            ray_address=ray_address,
-            poll_seconds=2.0,
-            on_poll=bar.refresh if bar is not None else lambda: None,
-        )
+        with _forwarding_stops(ray_address is None):
+            results = run_jobs(
+                _train_one,
+                [(str(run_folder(out, a, s).resolve()), a, s, plan) for a, s in jobs],
+                workers=workers or os.cpu_count() or 1,
+                ray_address=ray_address,
+                poll_seconds=2.0,
+                on_poll=bar.refresh if bar is not None else lambda: None,
+            )
     finally:
         if bar is not None:
             bar.close()
@@ -101,6 +132,39 @@ def reproduce(
 
     plot_runs([out], out)
     return table
+
+
+class Stopped(KeyboardInterrupt):
+    """``reproduce`` stopped by a signal (``signum``); the runs saved their checkpoints."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextmanager
+def _forwarding_stops(local: bool):
+    """SIGINT or SIGTERM to this process: SIGTERM to the local workers, whose runs then stop at
+    their next safe point with a checkpoint (:meth:`mixed_traffic.training.Run.run`), and
+    :class:`Stopped` raised here (the pool then waits for its workers)."""
+    if not local or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        for worker in multiprocessing.active_children():
+            if worker.pid is not None:
+                os.kill(worker.pid, signal.SIGTERM)
+        raise Stopped(signum)
+
+    before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    for signum in before:
+        signal.signal(signum, stop)
+    try:
+        yield
+    finally:
+        for signum, handler in before.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
 class _ProgressBar:

@@ -229,6 +229,9 @@ class RunInterrupted(RunError):
         super().__init__(message)
         self.signum = signum
 
+    def __reduce__(self):  # from a worker process back to its parent
+        return type(self), (str(self), self.signum)
+
 
 class Run:
     """One training run in one folder, which it locks (:class:`~mixed_traffic.fileio.FolderLock`)

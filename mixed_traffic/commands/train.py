@@ -79,11 +79,21 @@ def cmd_reproduce(args) -> int:
         if "epochs" in overrides and not args.quick:  # keep the paper's schedule in proportion: 1000 of 1500
             plan = Plan(**{**plan.__dict__, "epsilon_decay_epochs": max(1, round(plan.epochs * 2 / 3))})
     from mixed_traffic.benchmark.jobs import RayUnavailable
+    from mixed_traffic.learner import CheckpointError
+    from mixed_traffic.reproduce import Stopped
+    from mixed_traffic.training import RunError
 
     try:
         table = reproduce(args.out, plan, workers=args.workers, progress=not args.no_progress, ray_address=args.ray)
-    except RayUnavailable as error:
+    except (Stopped, KeyboardInterrupt) as stopped:
+        code = 128 + stopped.signum if isinstance(stopped, Stopped) else 130
+        return _stopped(
+            f"stopped: each run in {args.out} keeps its last checkpoint; run the same command to go on", code
+        )
+    except (RayUnavailable, RunError, CheckpointError) as error:
         raise CommandError(str(error)) from None
+    except OSError as error:
+        raise CommandError(os_error_line(error)) from None
     print(table_markdown(table))
     print(f"figures: {args.out}/fig5_training_return.png, {args.out}/fig6_eval_return.png")
     return 0
