@@ -5,6 +5,7 @@ change one thing as a dishonest submitter would, and expect one line, exit statu
 nothing written.
 """
 
+import html
 import json
 import shutil
 import subprocess
@@ -356,3 +357,20 @@ def test_a_batch_refuses_two_submissions_with_one_name(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "two submissions named 'cruise' in one batch" in err[0]
     assert not out.exists()  # nothing evaluated, nothing overwritten
+
+
+def test_text_from_results_renders_as_text_in_the_markdown_board():
+    markdown_it = pytest.importorskip("markdown_it")
+    from leaderboard_fixtures import fake_results
+
+    from mixed_traffic.leaderboard import Board, Entry, markdown
+
+    names = ["<img src=x onerror=alert(1)>", "[x](javascript:alert(1))", "a | b", "*bold* `code` \\\\ _u_", "x\ny"]
+    entries = tuple(Entry(n, fake_results(f"n{i}", i, 10.0 * i), None) for i, n in enumerate(names))
+    renderer = markdown_it.MarkdownIt("commonmark", {"html": True}).enable("table")
+    rendered = renderer.render(markdown(Board("v1", entries, ()))).split("<table>", 1)[1]  # the tables
+    for tag in ("<img", "<a ", "<em>", "<strong>", "<code>", "<br"):
+        assert tag not in rendered
+    rows = [row for row in rendered.split("<tr>") if "<td>" in row]
+    shown = [row.split("<td>")[2].split("</td>")[0] for row in rows[: len(names)]]  # rank, then the name
+    assert [html.unescape(cell) for cell in shown] == [n.replace("\n", " ") for n in names]

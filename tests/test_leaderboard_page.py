@@ -3,9 +3,10 @@
 import shutil
 
 import pytest
-from leaderboard_fixtures import write_board
+from leaderboard_fixtures import fake_results, write_board
 
-from mixed_traffic.leaderboard import build
+from mixed_traffic.leaderboard import Board, Entry, build
+from mixed_traffic.leaderboard_page import page
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
@@ -57,4 +58,38 @@ def test_the_page_loads_shows_every_submission_and_sorts(tmp_path, browser):
     assert ascending == ["middling", "careful", "reckless", "fast"]
     heading.click()
     assert names_in_order(browser) == ascending[::-1]
+    assert [entry for entry in browser.get_log("browser") if entry["level"] == "SEVERE"] == []
+
+
+HOSTILE = [  # (name, link): what a results file could carry if nothing checked it
+    ("<img src=x onerror=\"document.title='pwned'\">", "javascript:document.title='pwned'"),
+    ("</td></tr><script>document.title='pwned'</script>", "JaVaScRiPt:document.title='pwned'"),
+    ("a\" onmouseover=\"document.title='pwned'", "data:text/html,<script>alert(1)</script>"),
+    ("[x](javascript:alert(1)) | *y*", "https://example.org/paper?a=1&b=<2>"),
+]
+
+
+def hostile_board() -> Board:
+    entries = []
+    for i, (name, link) in enumerate(HOSTILE):
+        results = fake_results(f"n{i}", i, 100.0 * i)
+        results["submission"].update(name=name, link=link)
+        entries.append(Entry(name, results, None))
+    return Board("v1", tuple(entries), ("<script>document.title='pwned'</script>.json: unreadable",))
+
+
+def test_text_and_links_from_results_cannot_script_the_page(tmp_path, browser):
+    path = tmp_path / "index.html"
+    path.write_text(page(hostile_board()))
+    browser.get(path.as_uri())
+    assert browser.title == "mixed-traffic leaderboard"
+    assert browser.find_elements("css selector", "img") == []
+    assert len(browser.find_elements("css selector", "script")) == 1  # the page's own sorting script
+    assert names_in_order(browser) == [name for name, _ in HOSTILE]  # every name shown as text
+    cells = browser.find_elements("css selector", "#board tbody td.name")
+    assert [cell.text for cell in cells] == [name for name, _ in HOSTILE]
+    links = [a.get_attribute("href") for a in browser.find_elements("css selector", "a")]
+    assert links == ["https://example.org/paper?a=1&b=%3C2%3E"]  # the one http(s) link, and only it
+    for element in browser.find_elements("css selector", "#board td.name, #board td.name *"):
+        assert element.get_attribute("onmouseover") is None
     assert [entry for entry in browser.get_log("browser") if entry["level"] == "SEVERE"] == []

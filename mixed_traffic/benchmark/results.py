@@ -66,19 +66,28 @@ def _finite(text: str) -> float:
     return value
 
 
+def _integer(text: str) -> int:
+    if len(text.lstrip("-")) > 18:  # beyond any seed or count, and int64
+        raise ResultsError(f"integer {text[:20]}... has {len(text)} digits")
+    return int(text)
+
+
 def _no_constant(name: str):
     raise ResultsError(f"{name} is not a number results files hold")
 
 
+STRICT = dict(object_pairs_hook=_unique_keys, parse_float=_finite, parse_int=_integer, parse_constant=_no_constant)
+
+
 def read_results(path: str | os.PathLike) -> dict:
     """The JSON of a results file. Raises ``json.JSONDecodeError`` for text that is not JSON and
-    :class:`ResultsError` for a duplicated key, ``NaN`` / ``Infinity`` or a number out of range."""
-    return json.loads(
-        Path(path).read_text(encoding="utf-8"),
-        object_pairs_hook=_unique_keys,
-        parse_float=_finite,
-        parse_constant=_no_constant,
-    )
+    :class:`ResultsError` for a duplicated key, ``NaN`` / ``Infinity``, a number out of range
+    (an integer of more than 18 digits) or absurd nesting."""
+    text = Path(path).read_text(encoding="utf-8")
+    try:
+        return json.loads(text, **STRICT)
+    except RecursionError:
+        raise ResultsError("nested too deeply to be results") from None
 
 
 def timing_path(path: str | os.PathLike) -> Path:
