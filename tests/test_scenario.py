@@ -132,8 +132,12 @@ def test_target_speed_and_speed_limit_set_the_reward(write_scenario):
         (("lanes = 3", "lanse = 3"), "road.lanse", r"unknown key \(did you mean 'lanes'\?\)"),
         (("lane = 2", "lane = 5"), "mvs[0].lane", "lane 5 does not exist"),
         (("x = 40.0", "x = 500.0"), "mvs[0].x", r"off the road \(0..200 m\)"),
-        (("best_speed = 9.0", "best_speed = -1.0"), "mvs[0].best_speed", r"got -1.0, expected a number >= 0 \(m/s\)"),
-        (("speed = 8.0", "speed = 'fast'"), "ego.speed", r"got \"fast\", expected a number >= 0 \(m/s\)"),
+        (
+            ("best_speed = 9.0", "best_speed = -1.0"),
+            "mvs[0].best_speed",
+            r"got -1.0, expected a number >= 0 and <= 100 \(m/s\)",
+        ),
+        (("speed = 8.0", "speed = 'fast'"), "ego.speed", r"got \"fast\", expected a number >= 0 and <= 100 \(m/s\)"),
         (("tau_s = 2.0", "tau_s = -2.0"), "mvs[0].driver.tau_s", "got -2.0"),
         (("schema = 1", "schema = 99"), "schema", "expected one of 1, 2"),
         (("lane_width = 3.0", "lane_width = 3.0\nspeed_limit = 20.0"), "road.speed_limit", "needs schema = 2"),
@@ -186,7 +190,7 @@ def test_a_randomised_file_must_be_valid_for_every_draw(write_scenario):
 def test_unknown_profiles_and_bad_distributions_are_explained(write_scenario):
     with pytest.raises(ScenarioError, match=r"no such driver profile \(did you mean 'cautious'\?\)"):
         load_scenario(write_scenario(V2.replace('"cautious"', '"cautios"')))
-    with pytest.raises(ScenarioError, match=r"expected a number >= 0 \(m/s\), or a distribution"):
+    with pytest.raises(ScenarioError, match=r"expected a number >= 0 and <= 100 \(m/s\), or a distribution"):
         load_scenario(write_scenario(V2.replace("speed = 6.0", "speed = { normal = [6.0, 1.0] }")))
 
 

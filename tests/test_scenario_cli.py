@@ -29,7 +29,8 @@ def test_validate_passes_the_library_and_reports_every_problem_of_a_bad_file(cap
     bad = write_scenario('schema = 2\nname = "b"\n[road]\nlength = -1.0\nlanes = 2\n[ego]\nlane = 0\nx = 1.0\n')
     assert main(["scenarios", "validate", files[0], bad]) == 1
     err = capsys.readouterr().err.splitlines()
-    assert err[0].startswith(f"{bad}: road.length: got -1.0, expected a number > 0 (m)")
+    assert err[0].startswith(f"{bad}: road.length: got -1.0, expected a number > 0 and <= 100000 (m)")
+    assert err[0].endswith("(line 4)")
     assert any(line.startswith(f"{bad}: ego.speed: missing") for line in err)
     assert err[-1] == "1 of 2 files have problems"
 

@@ -11,6 +11,7 @@ import numpy as np
 from mixed_traffic.actions import KEEP_LANE
 from mixed_traffic.scenarios import ScenarioError, builtin_descriptions, load_scenario, load_template
 from mixed_traffic.scenarios.build import build
+from mixed_traffic.scenarios.distributions import is_random
 from mixed_traffic.scenarios.export import scenario_to_file, to_toml
 from mixed_traffic.scenarios.reference import json_schema, reference_markdown
 
@@ -42,7 +43,9 @@ def cmd_validate(args) -> int:
         s = build(template)
         kind = "a randomised family" if template.is_random else "fixed"
         inflow = f", inflow of up to {len(s.inflow_agents)}" if s.inflow else ""
-        print(f"{file}: ok ({s.name}: {len(s.mvs)} MVs{inflow}, {kind})")
+        drawn = any(is_random(mv["count"]) for mv in template.data["mvs"])
+        mvs = f"up to {len(s.possible_mv_names)} MVs" if drawn else f"{len(s.mvs)} MVs"
+        print(f"{file}: ok ({s.name}: {mvs}{inflow}, {kind})")
     if failed:
         print(f"{failed} of {len(args.files)} files have problems", file=sys.stderr)
     return 1 if failed else 0
@@ -84,7 +87,8 @@ def whole_road(env, infos: dict) -> np.ndarray:
 
     renderer = Renderer(env.scenario, "rgb_array", env.metadata["render_fps"])
     starts = np.arange(-STRIP_MARGIN, env.scenario.road.length + STRIP_MARGIN, VIEW_LENGTH - STRIP_MARGIN)
-    return np.concatenate([renderer.draw(env.world, infos, env.agents, x0=float(x0)) for x0 in starts], axis=0)
+    strips = [renderer.draw(env.world, infos, env.agents, x0=float(x0), legend=k == 0) for k, x0 in enumerate(starts)]
+    return np.concatenate(strips, axis=0)
 
 
 def write_image(frames: list[np.ndarray], out: Path) -> None:

@@ -81,8 +81,9 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self.scenario = self.template  # this episode's, drawn from the template at every reset
         self.render_mode = render_mode
         s = self.scenario
-        # Vehicles that enter later (inflow) have their agent slots from the start.
-        self.possible_agents = [EGO] + [mv.name for mv in s.mvs] + s.inflow_agents
+        # Vehicles that enter later (inflow), or start only in some episodes (a drawn count),
+        # have their agent slots from the start.
+        self.possible_agents = [EGO] + s.possible_mv_names + s.inflow_agents
         self.agents: list[str] = []
         self.mv_policies = {
             name: RegretDriver(acceleration=s.acceleration, sensing_range=s.mv_sensing_range)

@@ -2,7 +2,9 @@
 
 Lanes in grey with dashed markings, the ego blue, MVs green, a crashed vehicle red. A
 blocked MV (a slower leader ahead) carries its current decision: an arrow towards the
-lane it is changing to, or a bar for "keep" in orange. The camera follows the ego.
+lane it is changing to, or a bar for "keep" in orange. A dropped lane is grass beyond
+its end. The camera follows the ego. A legend of these colours runs along the top right
+of every frame (:data:`LEGEND`).
 """
 
 from __future__ import annotations
@@ -31,6 +33,14 @@ COLOURS = {
 }
 
 
+LEGEND = (  # (colour, what it marks), drawn left to right at the top right of a frame
+    ("ego", "ego"),
+    ("mv", "MV"),
+    ("crashed", "crashed"),
+    ("decision", "blocked MV's decision: arrow = change lane, bar = keep"),
+)
+
+
 class Renderer:
     def __init__(self, scenario: Scenario, mode: str, fps: int):
         if mode == "rgb_array":
@@ -55,10 +65,11 @@ class Renderer:
             int(round((self.scenario.road.width + MARGIN - y) * PIXELS_PER_METRE)),
         )
 
-    def draw(self, world, infos: dict, names: list[str] | None = None, x0: float | None = None):
+    def draw(self, world, infos: dict, names: list[str] | None = None, x0: float | None = None, legend: bool = True):
         """One frame; ``names``: the agent of each world vehicle (default: the ego, then the scenario's MVs).
 
-        ``x0`` [m]: the road's x at the frame's left edge (default: follow the ego).
+        ``x0`` [m]: the road's x at the frame's left edge (default: follow the ego); ``legend``:
+        whether to draw the legend of the colours.
         """
         pg, road, surface = self.pygame, self.scenario.road, self.surface
         state = world.state()
@@ -95,6 +106,8 @@ class Renderer:
                 self._draw_decision(state.x[i], state.y[i], info, x0)
         label = f"t = {infos['ego']['time']:.1f} s   v = {infos['ego']['speed']:.1f} m/s"
         surface.blit(self.font.render(label, True, COLOURS["text"]), (4, 4))
+        if legend:
+            self._draw_legend()
         if self.mode == "human":
             self.window.blit(surface, (0, 0))
             pg.event.pump()
@@ -102,6 +115,17 @@ class Renderer:
             self.clock.tick(self.fps)
             return None
         return np.transpose(pg.surfarray.array3d(surface), (1, 0, 2)).copy()
+
+    def _draw_legend(self) -> None:
+        """A swatch and a word for each colour of :data:`LEGEND`, right-aligned along the top."""
+        pg, surface = self.pygame, self.surface
+        words = [(COLOURS[colour], self.font.render(text, True, COLOURS["text"])) for colour, text in LEGEND]
+        width = sum(12 + word.get_width() + 10 for _, word in words)
+        x = self.size[0] - width - 2
+        for colour, word in words:
+            pg.draw.rect(surface, colour, (x, 5, 9, 9))
+            surface.blit(word, (x + 12, 4))
+            x += 12 + word.get_width() + 10
 
     def _draw_decision(self, x: float, y: float, info: dict, x0: float) -> None:
         """An arrow towards the lane a blocked MV is moving to, or a bar when it keeps."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mixed_traffic.scenarios.distributions import draw
+from mixed_traffic.scenarios.distributions import draw, span
 from mixed_traffic.scenarios.model import EgoSpec, InflowSpec, MVSpec, RewardConfig, SafetyConfig, Scenario
 from mixed_traffic.scenarios.parse import Template
 from mixed_traffic.world.road import LaneEnd, Road
@@ -23,20 +23,13 @@ def build(template: Template, rng: np.random.Generator | None = None) -> Scenari
     r, road, episode, ego = d["reward"], d["road"], d["episode"], d["ego"]
     ego_spec = EgoSpec(draw(ego["lane"], rng), draw(ego["x"], rng), draw(ego["speed"], rng))
     target = draw(ego["target_speed"], rng)
-    mvs = tuple(
-        MVSpec(
-            mv["name"] or f"mv_{i}",
-            draw(mv["lane"], rng),
-            draw(mv["x"], rng),
-            draw(mv["speed"], rng),
-            draw(mv["best_speed"], rng),
-            draw(mv["driver"], rng),
-        )
-        for i, mv in enumerate(d["mvs"])
-    )
+    mvs = tuple(spec for i, mv in enumerate(d["mvs"]) for spec in _mv_table(mv, i, rng))
     speed_limit = draw(road["speed_limit"], rng)
     reward = {k: draw(v, rng) for k, v in r.items() if v is not None}
-    reward.setdefault("v_target", 12.5 if target is None else target)
+    of_limit = reward.pop("v_target_of_limit", None)
+    if of_limit is not None:
+        target = of_limit * speed_limit
+    reward.setdefault("v_target", RewardConfig.v_target if target is None else target)
     reward.setdefault("v_max", speed_limit)
     inflow = tuple(
         InflowSpec(
@@ -80,3 +73,45 @@ def build(template: Template, rng: np.random.Generator | None = None) -> Scenari
         source=template.source,
         template=template,
     )
+
+
+def _mv_table(mv: dict, index: int, rng: np.random.Generator) -> list[MVSpec]:
+    """The MVs of one ``[[mvs]]`` table: one, or ``count`` of them ``spacing`` apart."""
+    name = mv["name"] or f"mv_{index}"
+    if mv["count"] is None:
+        return [
+            MVSpec(
+                name,
+                draw(mv["lane"], rng),
+                draw(mv["x"], rng),
+                draw(mv["speed"], rng),
+                draw(mv["best_speed"], rng),
+                draw(mv["driver"], rng),
+            )
+        ]
+    count, lane, x = draw(mv["count"], rng), draw(mv["lane"], rng), draw(mv["x"], rng)
+    return [
+        MVSpec(
+            f"{name}_{k}",
+            lane,
+            x + k * (mv["spacing"] or 0.0),
+            draw(mv["speed"], rng),
+            draw(mv["best_speed"], rng),
+            draw(mv["driver"], rng),
+        )
+        for k in range(count)
+    ]
+
+
+def largest_count(mv: dict) -> int:
+    """The most MVs an ``[[mvs]]`` table can stand for."""
+    return 1 if mv["count"] is None else int(span(mv["count"])[1])
+
+
+def mv_names(template: Template) -> list[str]:
+    """Every MV name an episode of the template may have, in the file's order."""
+    names = []
+    for i, mv in enumerate(template.data["mvs"]):
+        name = mv["name"] or f"mv_{i}"
+        names += [name] if mv["count"] is None else [f"{name}_{k}" for k in range(largest_count(mv))]
+    return names

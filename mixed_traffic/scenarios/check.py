@@ -2,7 +2,11 @@
 
 A randomised file is checked for every draw at once: a position drawn from
 ``{uniform = [30, 40]}`` must be on the road and clear of its neighbours anywhere in
-[30, 40], so every episode of the family is a valid one.
+[30, 40], so every episode of the family is a valid one. Each check runs when the keys
+it reads passed their own checks, so a file's other problems do not hide it.
+
+Overlaps are found lane by lane after a sort by position (O(n log n) in the number of
+vehicles): each vehicle that overlaps one listed before it is one problem.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mixed_traffic.scenarios.distributions import Uniform, options, span
-from mixed_traffic.scenarios.model import TERMINATIONS, Problem, Scenario
+from mixed_traffic.scenarios.model import Problem, RewardConfig, Scenario
 from mixed_traffic.scenarios.parse import INVALID
 
 
@@ -20,7 +24,9 @@ class Start:
     label: str  # "the ego", "mv 'green'"
     path: str  # "ego", "mvs[0]"
     lane: Any  # an int, a Uniform or a Choice
-    x: Any  # [m]
+    low: float  # [m] the smallest x of the vehicle's centre any draw gives
+    high: float  # [m] the largest
+    group: int  # starts of one [[mvs]] table with count share a group; -1: none
 
 
 def ok(*values) -> bool:
@@ -28,133 +34,262 @@ def ok(*values) -> bool:
     return all(v is not INVALID for v in values)
 
 
+def known(table: Any, *keys: str) -> bool:
+    """``table`` and each of its ``keys`` passed their own checks."""
+    return ok(table) and ok(*(table[k] for k in keys))
+
+
+def check_scenario(s: Scenario) -> list[Problem]:
+    """Problems of a concrete scenario (after overrides): its values checked as a file's would be."""
+    from mixed_traffic.scenarios.export import scenario_to_file
+    from mixed_traffic.scenarios.parse import Checker
+
+    checker = Checker("overrides", None)
+    resolved = checker.file(scenario_to_file(s))
+    return checker.problems + check_template(resolved)
+
+
 def check_template(d: dict) -> list[Problem]:
     """Problems of a template; a key that failed its own check is left out of the checks it is part of."""
-    road, ego, vehicle = d["road"], d["ego"], d["vehicle"]
-    if not (ok(road, vehicle) and ok(road["lanes"], road["length"], road["lane_ends"], vehicle["length"])):
-        return []
-    starts, names, inflow = [], [], []
-    if ok(ego) and ok(ego["lane"], ego["x"]):
-        starts.append(Start("the ego", "ego", ego["lane"], ego["x"]))
+    road, vehicle, episode = d["road"], d["vehicle"], d["episode"]
+    n_lanes = road["lanes"] if known(road, "lanes") else None
+    length = span(road["length"])[0] if known(road, "length") else None  # [m] the shortest road a draw gives
+    car = vehicle["length"] if known(vehicle, "length") else None
+    top = vehicle["max_speed"] if known(vehicle, "max_speed") else None
+    problems = []
+    if known(road, "lanes", "length", "lane_ends"):
+        problems += lane_end_problems(road["lanes"], road["length"], road["lane_ends"])
+    if known(road, "lane_width") and known(vehicle, "width") and not vehicle["width"] < road["lane_width"]:
+        problems.append(
+            Problem(
+                "road.lane_width",
+                f"lane_width = {road['lane_width']:g} m is not above the vehicles' width "
+                f"({vehicle['width']:g} m, [vehicle] width): nobody fits in a lane",
+            )
+        )
+    if known(vehicle, "wheelbase", "length") and vehicle["wheelbase"] > vehicle["length"]:
+        problems.append(
+            Problem(
+                "vehicle.wheelbase",
+                f"wheelbase = {vehicle['wheelbase']:g} m is longer than the vehicle ({vehicle['length']:g} m)",
+            )
+        )
+    if known(episode, "dt", "decision_steps", "time_limit"):
+        period = episode["dt"] * episode["decision_steps"]
+        if span(episode["time_limit"])[0] < period:
+            problems.append(
+                Problem(
+                    "episode.time_limit",
+                    f"time_limit = {_range(episode['time_limit'])} s is shorter than one decision period "
+                    f"(dt x decision_steps = {period:g} s)",
+                )
+            )
+    if top is not None:
+        problems += speed_problems(d, top)
+    starts, names, entries = [], [], []
+    ego = d["ego"]
+    if known(ego, "lane", "x"):
+        starts.append(Start("the ego", "ego", ego["lane"], *span(ego["x"]), -1))
     for i, mv in enumerate(d["mvs"] if ok(d["mvs"]) else []):
         name = mv["name"] or f"mv_{i}"
-        if ok(name):
-            names.append((f"mvs[{i}].name", name))
-        if ok(mv["lane"], mv["x"]):
-            starts.append(Start(f"mv {name!r}", f"mvs[{i}]", mv["lane"], mv["x"]))
+        members = count_problems(mv, i, car, problems)
+        if ok(name) and members is not None:
+            path = f"mvs[{i}].name"
+            names += [(path, name)] if mv["count"] is None else [(path, f"{name}_{k}") for k in range(members)]
+        if not known(mv, "lane", "x") or members is None:
+            continue
+        low, high = span(mv["x"])
+        if mv["count"] is None:
+            starts.append(Start(f"mv {name!r}", f"mvs[{i}]", mv["lane"], low, high, -1))
+            continue
+        spacing = mv["spacing"] or 0.0
+        for k in range(members):
+            shift = k * spacing
+            starts.append(Start(f"mv {name}_{k}", f"mvs[{i}]", mv["lane"], low + shift, high + shift, i))
     for i, stream in enumerate(d["inflow"] if ok(d["inflow"]) else []):
         prefix = stream["name"] or f"in{i}"
         if ok(prefix, stream["slots"]):
             names += [(f"inflow[{i}].name", f"{prefix}_{k}") for k in range(stream["slots"])]
         if ok(stream["lane"], stream["x"]):
-            inflow.append((f"inflow[{i}]", stream["lane"], stream["x"]))
-    lane_ends = [(e["lane"], e["x"]) for e in road["lane_ends"] if ok(e["lane"], e["x"])]
-    problems, speeds = [], None
-    reward = d["reward"]
-    if ok(reward, ego) and ok(*reward.values(), ego["target_speed"], road["speed_limit"]):
-        if reward["v_target"] is not None and ego["target_speed"] is not None:
-            problems.append(Problem("ego.target_speed", "also given as reward.v_target; give one of the two"))
-        v_target = reward["v_target"] if reward["v_target"] is not None else ego["target_speed"]
-        v_max = reward["v_max"] if reward["v_max"] is not None else road["speed_limit"]
-        speeds = (reward["v_min"], 12.5 if v_target is None else v_target, v_max)
-    return problems + check_common(
-        road["lanes"], road["length"], lane_ends, vehicle["length"], starts, inflow, names, speeds
-    )
+            entries.append(Start(f"inflow inflow[{i}]", f"inflow[{i}]", stream["lane"], stream["x"], stream["x"], -1))
+    lane_ends = {}
+    if known(road, "lane_ends"):
+        lane_ends = {e["lane"]: span(e["x"])[0] for e in road["lane_ends"] if ok(e["lane"], e["x"])}
+    problems += place_problems(starts + entries, n_lanes, length, lane_ends, car)
+    if car is not None:
+        problems += overlap_problems(starts, n_lanes, car)
+    problems += name_problems(names)
+    problems += reward_problems(d)
+    return problems
 
 
-def check_scenario(s: Scenario) -> list[Problem]:
-    """Problems of a concrete scenario (after overrides)."""
-    problems = [
-        Problem(name, f"{name} must be > 0, got {value}")
-        for name, value in (
-            ("dt", s.dt),
-            ("time_limit", s.time_limit),
-            ("lateral_speed", s.lateral_speed),
-            ("acceleration", s.acceleration),
-            ("ego_sensing_range", s.ego_sensing_range),
-            ("mv_sensing_range", s.mv_sensing_range),
-        )
-        if not value > 0
-    ]
-    unknown = [reason for reason in s.terminate_on if reason not in TERMINATIONS]
-    if unknown:
-        problems.append(Problem("terminate_on", f"got {unknown}, expected any of {', '.join(TERMINATIONS)}"))
-    if s.decision_steps < 1:
-        problems.append(Problem("decision_steps", f"decision_steps must be >= 1, got {s.decision_steps}"))
-    starts = [Start("the ego", "ego", s.ego.lane, s.ego.x)]
-    starts += [Start(f"mv {m.name!r}", f"mvs[{i}]", m.lane, m.x) for i, m in enumerate(s.mvs)]
-    for i, m in enumerate(s.mvs):
-        if m.speed < 0 or m.best_speed < 0:
-            problems.append(Problem(f"mvs[{i}]", f"speed and best_speed must be >= 0, got {m.speed}, {m.best_speed}"))
-    names = [(f"mvs[{i}].name", m.name) for i, m in enumerate(s.mvs)]
-    names += [(f"inflow[{i}].name", n) for i, stream in enumerate(s.inflow) for n in stream.agent_names]
-    r = s.reward
-    return problems + check_common(
-        s.road.n_lanes,
-        s.road.length,
-        [(e.lane, e.x) for e in s.road.lane_ends],
-        s.vehicle.length,
-        starts,
-        [(f"inflow[{i}]", f.lane, f.x) for i, f in enumerate(s.inflow)],
-        names,
-        (r.v_min, r.v_target, r.v_max),
-    )
-
-
-def check_common(n_lanes, length, lane_ends, vehicle_length, starts, inflow, names, speeds) -> list[Problem]:
-    problems = lane_end_problems(n_lanes, length, lane_ends)
-    length = span(length)[0]  # [m] every check holds for the shortest road and lanes a draw gives
-    ends = {lane: span(x)[0] for lane, x in lane_ends}
-    lanes = f"lanes 0..{n_lanes - 1}, the road has {n_lanes}"
-    entries = [Start(f"inflow {path}", path, lane, x) for path, lane, x in inflow]
-    for s in starts + entries:
-        bad = [lane for lane in _lanes(s.lane, n_lanes + 1) if not 0 <= lane < n_lanes]
-        if bad:
-            problems.append(Problem(f"{s.path}.lane", f"lane {bad[0]} does not exist ({lanes})"))
-            continue
-        low, high = span(s.x)
-        if low < 0 or high > length:
-            problems.append(Problem(f"{s.path}.x", f"x = {_range(s.x)} is off the road (0..{length:g} m)"))
-        for lane in _lanes(s.lane, n_lanes):
-            if lane in ends and high + vehicle_length / 2 > ends[lane]:
-                problems.append(
-                    Problem(f"{s.path}.x", f"x = {_range(s.x)} is beyond the end of lane {lane} (x = {ends[lane]:g} m)")
-                )
-    for i, a in enumerate(starts):
-        for b in starts[i + 1 :]:
-            if set(_lanes(a.lane, n_lanes)) & set(_lanes(b.lane, n_lanes)) and _closest(a.x, b.x) < vehicle_length:
+def speed_problems(d: dict, top: float) -> list[Problem]:
+    """Every vehicle speed of the file is at most the vehicles' top speed."""
+    problems = []
+    tables = [("ego", d["ego"], ("speed",))]
+    if ok(d["mvs"]):
+        tables += [(f"mvs[{i}]", mv, ("speed", "best_speed")) for i, mv in enumerate(d["mvs"])]
+    if ok(d["inflow"]):
+        tables += [(f"inflow[{i}]", f, ("speed", "best_speed")) for i, f in enumerate(d["inflow"])]
+    for path, table, keys in tables:
+        for key in keys:
+            if known(table, key) and span(table[key])[1] > top:
                 problems.append(
                     Problem(
-                        b.path,
-                        f"{a.label} and {b.label} overlap at the start (x = {_range(a.x)} and {_range(b.x)} "
-                        f"in lane {_range(a.lane)}): centres in a lane must be {vehicle_length:g} m apart or more",
+                        f"{path}.{key}",
+                        f"{key} = {_range(table[key])} m/s is above the vehicles' top speed "
+                        f"({top:g} m/s, [vehicle] max_speed)",
                     )
                 )
-    seen = {}
-    for path, name in names:
-        if name == "ego" or name in seen:
-            taken = seen.get(name, "the ego")
-            problems.append(Problem(path, f"name {name!r} is taken (by {taken}); names must be unique"))
-        seen.setdefault(name, path)
-    if speeds is None:
-        return problems
-    v_min, v_target, v_max = speeds
-    if not span(v_min)[1] < span(v_target)[0] <= span(v_target)[1] < span(v_max)[0]:
+    return problems
+
+
+def count_problems(mv: dict, i: int, car: float | None, problems: list[Problem]) -> int | None:
+    """The most MVs the table stands for (None if its count or spacing is wrong); its problems appended."""
+    if mv["count"] is None:
+        return 1
+    if not ok(mv["count"], mv["spacing"]):
+        return None
+    most = int(span(mv["count"])[1])
+    if most > 1 and mv["spacing"] is None:
+        problems.append(Problem(f"mvs[{i}].spacing", "missing; count can be above 1, so give spacing (m)"))
+        return None
+    if most > 1 and car is not None and mv["spacing"] < car:
         problems.append(
             Problem(
-                "reward",
-                f"needs v_min < v_target < v_max, got {_range(v_min)}, {_range(v_target)}, {_range(v_max)} m/s "
-                "(v_target: [ego] target_speed; v_max: [road] speed_limit)",
+                f"mvs[{i}].spacing",
+                f"spacing = {mv['spacing']:g} m is below the vehicles' length ({car:g} m): they would overlap",
+            )
+        )
+        return None
+    return most
+
+
+def place_problems(starts: list[Start], n_lanes, length, lane_ends: dict, car) -> list[Problem]:
+    """Lanes exist, positions are on the road and before the end of their lane."""
+    problems, reported = [], set()
+    for s in starts:
+        if (s.path, s.group) in reported and s.group >= 0:
+            continue  # one problem for a whole [[mvs]] table with count
+        found = []
+        lanes = _lanes(s.lane, n_lanes) if n_lanes is not None else []
+        bad = [lane for lane in lanes if not 0 <= lane < n_lanes]
+        if bad:
+            found.append(
+                Problem(
+                    f"{s.path}.lane", f"lane {bad[0]} does not exist (lanes 0..{n_lanes - 1}, the road has {n_lanes})"
+                )
+            )
+        elif length is not None:
+            if s.low < 0 or s.high > length:
+                found.append(Problem(f"{s.path}.x", f"x = {_span(s)} is off the road (0..{length:g} m)"))
+            for lane in lanes:
+                if lane in lane_ends and s.high + (car or 0.0) / 2 > lane_ends[lane]:
+                    found.append(
+                        Problem(
+                            f"{s.path}.x",
+                            f"x = {_span(s)} is beyond the end of lane {lane} (x = {lane_ends[lane]:g} m)",
+                        )
+                    )
+        if found:
+            reported.add((s.path, s.group))
+            problems += found
+    return problems
+
+
+def overlap_problems(starts: list[Start], n_lanes, car: float) -> list[Problem]:
+    """Vehicles closer than a length in a lane they may share, found per lane after a sort.
+
+    In a lane, starts sorted by their lowest x: one overlaps an earlier one exactly when
+    it starts within a length of the largest high x seen so far (of another group).
+    """
+    by_lane: dict[int, list[int]] = {}
+    for index, s in enumerate(starts):
+        lanes = _lanes(s.lane, n_lanes) if n_lanes is not None else options(s.lane)
+        for lane in lanes:
+            if n_lanes is None or 0 <= lane < n_lanes:
+                by_lane.setdefault(lane, []).append(index)
+    pairs = set()
+    for lane in sorted(by_lane):
+        order = sorted(by_lane[lane], key=lambda index: starts[index].low)
+        best = second = None  # the starts with the largest high so far, the second of another group
+        for index in order:
+            s = starts[index]
+            other = best if best is not None and not _same_group(starts[best], s) else second
+            if other is not None and s.low - starts[other].high < car:
+                pairs.add((min(index, other), max(index, other)))
+            if best is None or s.high > starts[best].high:
+                if best is not None and not _same_group(starts[best], s):
+                    second = best
+                best = index
+            elif not _same_group(starts[best], s) and (second is None or s.high > starts[second].high):
+                second = index
+    problems = []
+    for first, later in sorted(pairs, key=lambda pair: (pair[1], pair[0])):
+        a, b = starts[first], starts[later]
+        problems.append(
+            Problem(
+                b.path,
+                f"{a.label} and {b.label} overlap at the start (x = {_span(a)} and {_span(b)} "
+                f"in lane {_range(a.lane)}): centres in a lane must be {car:g} m apart or more",
             )
         )
     return problems
 
 
-def lane_end_problems(n_lanes: int, length: float, lane_ends) -> list[Problem]:
+def name_problems(names: list[tuple[str, str]]) -> list[Problem]:
+    problems, seen = [], {}
+    for path, name in names:
+        if name == "ego" or name in seen:
+            taken = seen.get(name, "the ego")
+            problems.append(Problem(path, f"name {name!r} is taken (by {taken}); names must be unique"))
+        seen.setdefault(name, path)
+    return problems
+
+
+def reward_problems(d: dict) -> list[Problem]:
+    """v_min < v_target < v_max, wherever v_target and v_max come from."""
+    reward, ego, road = d["reward"], d["ego"], d["road"]
+    if not (ok(reward, ego, road) and ok(*reward.values(), ego["target_speed"], road["speed_limit"])):
+        return []
+    problems = []
+    givers = [
+        (path, value)
+        for path, value in (
+            ("reward.v_target", reward["v_target"]),
+            ("ego.target_speed", ego["target_speed"]),
+            ("reward.v_target_of_limit", reward.get("v_target_of_limit")),
+        )
+        if value is not None
+    ]
+    for path, _ in givers[1:]:
+        problems.append(Problem(path, f"also given as {givers[0][0]}; give one of the three ways of v_target"))
+    limit = span(road["speed_limit"])
+    v_target = reward["v_target"] if reward["v_target"] is not None else ego["target_speed"]
+    if v_target is None and reward.get("v_target_of_limit") is not None:
+        fraction = reward["v_target_of_limit"]
+        v_target = Uniform(fraction * limit[0], fraction * limit[1])
+    v_target = RewardConfig.v_target if v_target is None else v_target
+    v_max = reward["v_max"] if reward["v_max"] is not None else road["speed_limit"]
+    v_min = reward["v_min"]
+    if not span(v_min)[1] < span(v_target)[0] <= span(v_target)[1] < span(v_max)[0]:
+        problems.append(
+            Problem(
+                "reward",
+                f"needs v_min < v_target < v_max, got {_range(v_min)}, {_range(v_target)}, {_range(v_max)} m/s "
+                "(v_target: [ego] target_speed or v_target_of_limit; v_max: [road] speed_limit)",
+            )
+        )
+    return problems
+
+
+def lane_end_problems(n_lanes: int, length, lane_ends) -> list[Problem]:
     problems = []
     outer = {0, n_lanes - 1} if n_lanes > 1 else set()
     seen = set()
-    for i, (lane, x) in enumerate(lane_ends):
+    ends = [(i, e) for i, e in enumerate(lane_ends) if ok(e["lane"], e["x"])]
+    for i, end in ends:
+        lane, x = end["lane"], end["x"]
         path = f"road.lane_ends[{i}]"
         if lane not in outer:
             allowed = " or ".join(map(str, sorted(outer))) or "none on a one-lane road"
@@ -169,6 +304,10 @@ def lane_end_problems(n_lanes: int, length: float, lane_ends) -> list[Problem]:
     return problems
 
 
+def _same_group(a: Start, b: Start) -> bool:
+    return a.group >= 0 and a.group == b.group
+
+
 def _lanes(lane, n_lanes: int) -> list[int]:
     """The lanes a lane value can take, those beyond ``n_lanes`` summed up as one (a uniform may be huge)."""
     if isinstance(lane, Uniform):
@@ -177,10 +316,8 @@ def _lanes(lane, n_lanes: int) -> list[int]:
     return options(lane)
 
 
-def _closest(a, b) -> float:
-    """[m] the smallest distance between two values that may be drawn."""
-    (a_lo, a_hi), (b_lo, b_hi) = span(a), span(b)
-    return max(0.0, a_lo - b_hi, b_lo - a_hi)
+def _span(s: Start) -> str:
+    return f"{s.low:g}" if s.low == s.high else f"{s.low:g}..{s.high:g}"
 
 
 def _range(value) -> str:

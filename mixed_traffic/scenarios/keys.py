@@ -15,6 +15,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from mixed_traffic.drivers.profile import REGRET_LIMITS
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.scenarios.model import TERMINATIONS, InflowSpec, RewardConfig, SafetyConfig, Scenario
 from mixed_traffic.world.road import Road
@@ -25,6 +26,11 @@ SCHEMA_VERSIONS = (1, 2)
 REQUIRED = object()  # the default of a key that must be given
 MAX_LANES = 16
 MAX_SLOTS = 1000  # inflow vehicles a stream may send
+MAX_COUNT = 1000  # MVs one [[mvs]] table may stand for
+MAX_LENGTH = 100_000.0  # [m] of road
+MAX_SPEED = 100.0  # [m/s] any speed in the file; vehicle speeds are also held to [vehicle] max_speed
+MAX_TIME = 3600.0  # [s] of an episode
+MAX_DISTANCE = 1000.0  # [m] gaps, sensing ranges
 
 
 @dataclass(frozen=True)
@@ -70,17 +76,22 @@ def non_negative(name, doc, cls, field=None, unit="", **kw) -> Key:
     return Key(name, "number", doc, default(cls, field or name), unit, minimum=0.0, **kw)
 
 
-REGRET_DOCS = {
-    "sigma1": ("", "scale of the sinh part of the regret effect q"),
-    "sigma2": ("", "curvature of the regret effect"),
-    "sigma3": ("", "linear part of the regret effect"),
-    "eta1": ("m^2/s^2", "weight of the speed gain in the utility gap du_nc"),
-    "beta1": ("", "probability weighting w(p): scale (larger: more pessimistic)"),
-    "beta2": ("", "probability weighting w(p): curvature"),
-    "tau_s": ("s", "time to collision above which a lane change is judged safe"),
-}
+def speed(name, doc, default=REQUIRED, **kw) -> Key:
+    """A speed [m/s] in 0..MAX_SPEED (a vehicle's is also held to [vehicle] max_speed)."""
+    return Key(name, "number", doc, default, "m/s", 0.0, maximum=MAX_SPEED, random=True, **kw)
+
+
 REGRET_KEYS = tuple(
-    Key(f.name, "number", REGRET_DOCS[f.name][1], f.default, REGRET_DOCS[f.name][0], minimum=0.0, random=True)
+    Key(
+        f.name,
+        "number",
+        REGRET_LIMITS[f.name][2],
+        f.default,
+        REGRET_LIMITS[f.name][0],
+        minimum=0.0,
+        maximum=REGRET_LIMITS[f.name][1],
+        random=True,
+    )
     for f in dataclasses.fields(RegretParams)
 )
 PROFILE_KEY = Key(
@@ -98,15 +109,28 @@ ROAD = Key(
     "table",
     "the road: straight, along +x, lanes numbered from the right (lane 0)",
     keys=(
-        Key("length", "number", "length; the ego's episode ends here", REQUIRED, "m", 0.0, True, random=True),
+        Key(
+            "length",
+            "number",
+            "length; the ego's episode ends here",
+            REQUIRED,
+            "m",
+            0.0,
+            True,
+            maximum=MAX_LENGTH,
+            random=True,
+        ),
         Key("lanes", "integer", "number of lanes", REQUIRED, minimum=1, maximum=MAX_LANES),
-        positive("lane_width", "width of a lane", Road, unit="m"),
-        non_negative("shoulder", "paved margin between the outer lanes and the edge walls", Road, unit="m"),
+        positive("lane_width", "width of a lane; must be above [vehicle] width", Road, unit="m", maximum=10.0),
+        non_negative(
+            "shoulder", "paved margin between the outer lanes and the edge walls", Road, unit="m", maximum=10.0
+        ),
         positive(
             "speed_limit",
             "the road's speed limit: the reward's v_max unless [reward] sets it",
             Scenario,
             unit="m/s",
+            maximum=MAX_SPEED,
             since=2,
             random=True,
         ),
@@ -118,7 +142,17 @@ ROAD = Key(
             since=2,
             keys=(
                 Key("lane", "integer", "the lane that ends: 0 (rightmost) or the leftmost", REQUIRED, minimum=0),
-                Key("x", "number", "where the wall across the lane stands", REQUIRED, "m", 0.0, True, random=True),
+                Key(
+                    "x",
+                    "number",
+                    "where the wall across the lane stands",
+                    REQUIRED,
+                    "m",
+                    0.0,
+                    True,
+                    maximum=MAX_LENGTH,
+                    random=True,
+                ),
             ),
         ),
     ),
@@ -129,9 +163,23 @@ EPISODE = Key(
     "episode settings",
     {},
     keys=(
-        positive("dt", "physics step", Scenario, unit="s"),
-        Key("decision_steps", "integer", "physics steps an action is held (decision period = dt x this)", 2, minimum=1),
-        positive("time_limit", "the episode is truncated after this", Scenario, unit="s", random=True),
+        Key("dt", "number", "physics step", default(Scenario, "dt"), "s", minimum=0.001, maximum=0.2),
+        Key(
+            "decision_steps",
+            "integer",
+            "physics steps an action is held (decision period = dt x this)",
+            2,
+            minimum=1,
+            maximum=100,
+        ),
+        positive(
+            "time_limit",
+            "the episode is truncated after this; at least one decision period",
+            Scenario,
+            unit="s",
+            maximum=MAX_TIME,
+            random=True,
+        ),
         Key(
             "terminate_on",
             "terminations",
@@ -146,17 +194,28 @@ EGO = Key(
     "table",
     "the learner's vehicle",
     keys=(
-        Key("lane", "integer", "starting lane", REQUIRED, minimum=0, random=True),
-        Key("x", "number", "starting position of the vehicle's centre", REQUIRED, "m", 0.0, random=True),
-        Key("speed", "number", "starting speed", REQUIRED, "m/s", 0.0, random=True),
+        Key("lane", "integer", "starting lane", REQUIRED, minimum=0, maximum=MAX_LANES - 1, random=True),
+        Key(
+            "x",
+            "number",
+            "starting position of the vehicle's centre",
+            REQUIRED,
+            "m",
+            0.0,
+            maximum=MAX_LENGTH,
+            random=True,
+        ),
+        speed("speed", "starting speed; at most [vehicle] max_speed"),
         Key(
             "target_speed",
             "number",
-            "the speed the reward aims at (the reward's v_target); default 12.5",
+            "the speed the reward aims at (the reward's v_target); default 12.5, "
+            "or [reward] v_target_of_limit times the speed limit",
             None,
             "m/s",
             0.0,
             True,
+            maximum=MAX_SPEED,
             random=True,
             since=2,
         ),
@@ -168,12 +227,49 @@ MVS = Key(
     "the human-driven vehicles at the start, each a RegretDriver agent",
     (),
     keys=(
-        Key("name", "string", "agent name; default mv_0, mv_1, ... by position in the file", None),
-        Key("lane", "integer", "starting lane", REQUIRED, minimum=0, random=True),
-        Key("x", "number", "starting position of the vehicle's centre", REQUIRED, "m", 0.0, random=True),
-        Key("speed", "number", "starting speed", REQUIRED, "m/s", 0.0, random=True),
-        Key("best_speed", "number", "v_b, the driver's best (desired) speed", REQUIRED, "m/s", 0.0, random=True),
+        Key(
+            "name",
+            "string",
+            "agent name; default mv_0, mv_1, ... by position in the file (with count: NAME_0, NAME_1, ...)",
+            None,
+        ),
+        Key("lane", "integer", "starting lane", REQUIRED, minimum=0, maximum=MAX_LANES - 1, random=True),
+        Key(
+            "x",
+            "number",
+            "starting position of the vehicle's centre (with count: the first one's)",
+            REQUIRED,
+            "m",
+            0.0,
+            maximum=MAX_LENGTH,
+            random=True,
+        ),
+        speed("speed", "starting speed; at most [vehicle] max_speed"),
+        speed("best_speed", "v_b, the driver's best (desired) speed; at most [vehicle] max_speed"),
         Key("driver", "driver", "this MV's driver; default: the scenario's [driver]", None),
+        Key(
+            "count",
+            "integer",
+            "this table stands for this many MVs in its lane, spacing apart ahead of x, each drawing its own "
+            "speed, best_speed and driver; a distribution draws the number per episode",
+            None,
+            minimum=0,
+            maximum=MAX_COUNT,
+            random=True,
+            since=2,
+        ),
+        Key(
+            "spacing",
+            "number",
+            "with count: centre-to-centre distance between consecutive MVs of the table "
+            "(at least [vehicle] length); required when count can exceed 1",
+            None,
+            "m",
+            0.0,
+            True,
+            maximum=MAX_DISTANCE,
+            since=2,
+        ),
     ),
 )
 DRIVER = Key(
@@ -198,13 +294,20 @@ INFLOW = Key(
     since=2,
     keys=(
         Key("name", "string", "agents of the stream are NAME_0, NAME_1, ...; default in0, in1, ...", None),
-        Key("lane", "integer", "the lane vehicles enter", REQUIRED, minimum=0),
-        Key("rate", "number", "mean arrival rate", REQUIRED, "vehicles/hour", 0.0, True, random=True),
-        Key("speed", "number", "entry speed, drawn per vehicle", REQUIRED, "m/s", 0.0, random=True),
-        Key("best_speed", "number", "v_b, drawn per vehicle", REQUIRED, "m/s", 0.0, random=True),
+        Key("lane", "integer", "the lane vehicles enter", REQUIRED, minimum=0, maximum=MAX_LANES - 1),
+        Key("rate", "number", "mean arrival rate", REQUIRED, "vehicles/hour", 0.0, True, maximum=10000.0, random=True),
+        speed("speed", "entry speed, drawn per vehicle; at most [vehicle] max_speed"),
+        speed("best_speed", "v_b, drawn per vehicle; at most [vehicle] max_speed"),
         Key("driver", "driver", "drivers of the stream; default: the scenario's [driver]", None),
-        non_negative("x", "where a vehicle's centre enters", InflowSpec, unit="m"),
-        non_negative("min_gap", "free road needed ahead of and behind the entry", InflowSpec, unit="m", random=True),
+        non_negative("x", "where a vehicle's centre enters", InflowSpec, unit="m", maximum=MAX_LENGTH),
+        non_negative(
+            "min_gap",
+            "free road needed ahead of and behind the entry",
+            InflowSpec,
+            unit="m",
+            maximum=MAX_DISTANCE,
+            random=True,
+        ),
         Key("slots", "integer", "at most this many vehicles enter (agents)", 10, minimum=1, maximum=MAX_SLOTS),
     ),
 )
@@ -214,8 +317,10 @@ ACTIONS = Key(
     "the size of the Discrete(9) actions",
     {},
     keys=(
-        positive("lateral_speed", "v_y of a lane-change action", Scenario, unit="m/s", random=True),
-        positive("acceleration", "a_x of an accelerate or brake action", Scenario, unit="m/s^2", random=True),
+        positive("lateral_speed", "v_y of a lane-change action", Scenario, unit="m/s", maximum=10.0, random=True),
+        positive(
+            "acceleration", "a_x of an accelerate or brake action", Scenario, unit="m/s^2", maximum=20.0, random=True
+        ),
     ),
 )
 SENSING = Key(
@@ -224,33 +329,62 @@ SENSING = Key(
     "how far drivers see",
     {},
     keys=(
-        positive("ego_range", "beyond this the ego sees nobody", Scenario, "ego_sensing_range", "m"),
-        positive("mv_range", "beyond this an MV's driver sees nobody", Scenario, "mv_sensing_range", "m"),
+        positive(
+            "ego_range", "beyond this the ego sees nobody", Scenario, "ego_sensing_range", "m", maximum=MAX_DISTANCE
+        ),
+        positive(
+            "mv_range",
+            "beyond this an MV's driver sees nobody",
+            Scenario,
+            "mv_sensing_range",
+            "m",
+            maximum=MAX_DISTANCE,
+        ),
     ),
 )
-REWARD_DOCS = {
-    "w_s": ("", "weight of r_s (-1 on a collision)"),
-    "w_v": ("", "weight of r_v (speed near v_target)"),
-    "w_c": ("", "weight of r_c (-1 when off the lane centre by d_c or more)"),
-    "w_h": ("", "weight of r_h (-1 when the headway is short)"),
-    "d_c": ("m", "lane-centring threshold"),
-    "d_s": ("m", "headway distance below which r_h = -1"),
-    "t_min": ("s", "time headway below which r_h = -1"),
-    "v_target": ("m/s", "speed of the largest r_v (or set [ego] target_speed)"),
-    "v_min": ("m/s", "r_v is 0 at and below this"),
-    "v_max": ("m/s", "r_v is 0 above this; default: [road] speed_limit"),
+REWARD_DOCS = {  # key: (unit, largest allowed value, meaning)
+    "w_s": ("", 1e6, "weight of r_s (-1 on a collision)"),
+    "w_v": ("", 1e6, "weight of r_v (speed near v_target)"),
+    "w_c": ("", 1e6, "weight of r_c (-1 when off the lane centre by d_c or more)"),
+    "w_h": ("", 1e6, "weight of r_h (-1 when the headway is short)"),
+    "d_c": ("m", 10.0, "lane-centring threshold"),
+    "d_s": ("m", MAX_DISTANCE, "headway distance below which r_h = -1"),
+    "t_min": ("s", 100.0, "time headway below which r_h = -1"),
+    "v_target": ("m/s", MAX_SPEED, "speed of the largest r_v (or set [ego] target_speed, or v_target_of_limit)"),
+    "v_min": ("m/s", MAX_SPEED, "r_v is 0 at and below this"),
+    "v_max": ("m/s", MAX_SPEED, "r_v is 0 above this; default: [road] speed_limit"),
 }
 REWARD = Key(
     "reward",
     "table",
     "the ego's reward weights and thresholds (the paper's Table as defaults)",
     {},
-    keys=tuple(
-        dataclasses.replace(
-            non_negative(f.name, REWARD_DOCS[f.name][1], RewardConfig, unit=REWARD_DOCS[f.name][0], random=True),
-            default=None if f.name in ("v_target", "v_max") else f.default,
-        )
-        for f in dataclasses.fields(RewardConfig)
+    keys=(
+        *(
+            dataclasses.replace(
+                non_negative(
+                    f.name,
+                    REWARD_DOCS[f.name][2],
+                    RewardConfig,
+                    unit=REWARD_DOCS[f.name][0],
+                    maximum=REWARD_DOCS[f.name][1],
+                    random=True,
+                ),
+                default=None if f.name in ("v_target", "v_max") else f.default,
+            )
+            for f in dataclasses.fields(RewardConfig)
+        ),
+        Key(
+            "v_target_of_limit",
+            "number",
+            "v_target as a fraction of [road] speed_limit (of each episode's, if it is drawn); "
+            "instead of v_target or [ego] target_speed",
+            None,
+            minimum=0.0,
+            exclusive=True,
+            maximum=1.0,
+            since=2,
+        ),
     ),
 )
 SAFETY = Key(
@@ -259,20 +393,27 @@ SAFETY = Key(
     "the safety supervisor's prediction",
     {},
     keys=(
-        positive("t_pred", "prediction horizon", SafetyConfig, unit="s", random=True),
-        non_negative("d_s", "same-lane gap below which a projection is unsafe", SafetyConfig, unit="m", random=True),
+        positive("t_pred", "prediction horizon", SafetyConfig, unit="s", maximum=10.0, random=True),
+        non_negative(
+            "d_s",
+            "same-lane gap below which a projection is unsafe",
+            SafetyConfig,
+            unit="m",
+            maximum=MAX_DISTANCE,
+            random=True,
+        ),
     ),
 )
-VEHICLE_DOCS = {
-    "length": ("m", "length of every vehicle"),
-    "width": ("m", "width"),
-    "mass": ("kg", "mass"),
-    "wheelbase": ("m", "wheelbase of the steering bicycle"),
-    "max_steer": ("rad", "largest front-wheel angle"),
-    "accel_max": ("m/s^2", "acceleration at full throttle"),
-    "brake_max": ("m/s^2", "deceleration at full brake"),
-    "tyre_friction": ("", "lateral friction coefficient of the tyres"),
-    "max_speed": ("m/s", "top speed"),
+VEHICLE_DOCS = {  # key: (unit, smallest, largest allowed value, meaning)
+    "length": ("m", 1.0, 20.0, "length of every vehicle"),
+    "width": ("m", 0.5, 5.0, "width; must be below [road] lane_width"),
+    "mass": ("kg", 100.0, 100000.0, "mass"),
+    "wheelbase": ("m", 0.5, 20.0, "wheelbase of the steering bicycle; at most the length"),
+    "max_steer": ("rad", 0.05, 1.2, "largest front-wheel angle"),
+    "accel_max": ("m/s^2", 0.1, 20.0, "acceleration at full throttle"),
+    "brake_max": ("m/s^2", 0.1, 20.0, "deceleration at full brake"),
+    "tyre_friction": ("", 0.1, 2.0, "lateral friction coefficient of the tyres"),
+    "max_speed": ("m/s", 1.0, MAX_SPEED, "top speed; every vehicle speed of the file must be at most this"),
 }
 VEHICLE = Key(
     "vehicle",
@@ -280,7 +421,15 @@ VEHICLE = Key(
     "the body of every vehicle",
     {},
     keys=tuple(
-        positive(f.name, VEHICLE_DOCS[f.name][1], VehicleSpec, unit=VEHICLE_DOCS[f.name][0])
+        Key(
+            f.name,
+            "number",
+            VEHICLE_DOCS[f.name][3],
+            f.default,
+            VEHICLE_DOCS[f.name][0],
+            minimum=VEHICLE_DOCS[f.name][1],
+            maximum=VEHICLE_DOCS[f.name][2],
+        )
         for f in dataclasses.fields(VehicleSpec)
     ),
 )

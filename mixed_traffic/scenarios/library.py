@@ -6,6 +6,7 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
+from mixed_traffic.drivers.profile import UnreadableFile, read_toml_text
 from mixed_traffic.scenarios.build import build
 from mixed_traffic.scenarios.model import Scenario, ScenarioError, did_you_mean
 from mixed_traffic.scenarios.parse import Template, parse
@@ -39,11 +40,13 @@ def builtin_descriptions() -> list[dict]:
 def load_template(scenario: str | Path) -> Template:
     """A built-in scenario by name, or a scenario file by path, checked but not drawn."""
     text = str(scenario)
-    if text.endswith(".toml") or Path(text).is_file():
+    if isinstance(scenario, Path) or text.endswith(".toml") or Path(text).exists() or "/" in text:
         path = Path(text)
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {text!r} does not exist")
-        return parse(path.read_text(encoding="utf-8"), str(path), path.parent)
+        try:
+            body = read_toml_text(path, "scenario file")
+        except UnreadableFile as error:
+            raise ScenarioError(str(error)) from None
+        return parse(body, str(path), path.parent)
     names = builtin_names()
     if text not in names:
         raise ScenarioError(

@@ -21,20 +21,26 @@ TERMINATIONS = ("collision", "off_road", "road_end")  # what may end the ego's e
 
 @dataclass(frozen=True)
 class Problem:
-    """One thing wrong in a scenario file: where (a key path such as ``mvs[2].lane``) and what."""
+    """One thing wrong in a scenario file: where (a key path such as ``mvs[2].lane``) and what.
+
+    ``line``: the file's line of that key (or of the table it is missing from), when known.
+    """
 
     path: str
     message: str
+    line: int | None = None
 
     def __str__(self) -> str:
-        return f"{self.path}: {self.message}" if self.path else self.message
+        text = f"{self.path}: {self.message}" if self.path else self.message
+        return text + (f" (line {self.line})" if self.line else "")
 
 
 class ScenarioError(ValueError):
     """A scenario that cannot be loaded. ``problems`` lists every problem found, ``source`` the file.
 
     ``str(error)`` is one line; :meth:`lines` gives one line per problem, each starting
-    with the file's name.
+    with the file's name. Many problems of one kind (overlaps, say) are cut to the first
+    few and a last one that counts the rest ("... and 1,998 more overlaps").
     """
 
     def __init__(self, message: str | None = None, *, source: str = "", problems: list[Problem] = ()):
@@ -146,6 +152,15 @@ class Scenario:
     @property
     def max_decisions(self) -> int:
         return int(round(self.time_limit / self.decision_period))
+
+    @property
+    def possible_mv_names(self) -> list[str]:
+        """The names of every MV any episode of the family may start with (a drawn ``count`` at its largest)."""
+        if self.template is None or "mvs" in dict(self.overrides):
+            return [mv.name for mv in self.mvs]
+        from mixed_traffic.scenarios.build import mv_names
+
+        return mv_names(self.template)
 
     @property
     def is_random(self) -> bool:

@@ -1,7 +1,8 @@
 """TOML text -> a :class:`Template`: every key checked against :data:`~.keys.FORMAT`.
 
 Problems are collected, not raised one by one, so that a file's every mistake is
-reported at once. A template is the file with its defaults filled in, its driver
+reported at once, each with its key path and line; many of one kind are cut short
+(:func:`cap`). A template is the file with its defaults filled in, its driver
 profiles resolved to regret parameters, and its distributions kept as such: drawing
 from it (:mod:`~.build`) gives one episode's :class:`~.model.Scenario`.
 """
@@ -10,19 +11,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from mixed_traffic.drivers.profile import ProfileError, builtin_profile_names, load_profile
+from mixed_traffic.drivers.profile import (
+    ProfileError,
+    UnreadableFile,
+    builtin_profile_names,
+    is_profile_path,
+    load_profile,
+    parse_profile,
+    read_toml_text,
+)
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.scenarios.distributions import Choice, RandomRecord, Uniform, is_random
 from mixed_traffic.scenarios.keys import FORMAT, PROFILE_KEY, REGRET_KEYS, SCHEMA_VERSION, SCHEMA_VERSIONS, Key
+from mixed_traffic.scenarios.lines import key_lines, line_of
 from mixed_traffic.scenarios.model import TERMINATIONS, Problem, ScenarioError, did_you_mean
 
 INVALID = object()  # what a key that failed its check holds
+SHOWN = 10  # problems of one kind shown before the rest are counted
 
 
 @dataclass(frozen=True)
@@ -47,8 +59,35 @@ def parse(text: str, source: str, base_dir: Path | None = None) -> Template:
 
     checker.problems.extend(check_template(resolved))
     if checker.problems:
-        raise ScenarioError(source=source, problems=checker.problems)
+        lines = key_lines(text)
+        located = [dataclasses.replace(p, line=line_of(p.path, lines)) for p in checker.problems]
+        located.sort(key=lambda p: (p.line is None, p.line or 0))  # in the file's order; stable otherwise
+        raise ScenarioError(source=source, problems=cap(located))
     return Template(resolved, source, checker.schema, checker.random)
+
+
+def cap(problems: list[Problem], shown: int = SHOWN) -> list[Problem]:
+    """The problems with at most ``shown`` of each kind, and one line that counts the rest of a kind.
+
+    A kind: overlaps, or problems at the same key of different tables (``mvs[*].speed``).
+    """
+    kinds: dict[str, list[Problem]] = {}
+    for p in problems:
+        kinds.setdefault(_kind(p), []).append(p)
+    out = []
+    for p in problems:
+        same = kinds[_kind(p)]
+        if len(same) <= shown or any(p is q for q in same[:shown]):
+            out.append(p)
+        elif p is same[shown]:
+            rest = len(same) - shown
+            what = "overlaps" if _kind(p) == "overlaps" else f"problems at {_kind(p)}"
+            out.append(Problem("", f"... and {rest:,} more {what}"))
+    return out
+
+
+def _kind(p: Problem) -> str:
+    return "overlaps" if "overlap at the start" in p.message else re.sub(r"\[\d+\]", "[*]", p.path)
 
 
 def join(path: str, key: str) -> str:
@@ -293,15 +332,8 @@ class Checker:
             return self.profiles[name]
         if name in builtin_profile_names():
             return _builtin_profile(name)
-        candidate = Path(name)
-        if self.base_dir is not None and not candidate.is_absolute():
-            candidate = self.base_dir / candidate
-        if candidate.suffix == ".toml" and candidate.is_file():
-            try:
-                return load_profile(candidate).params
-            except ProfileError as error:
-                self.problem(path, str(error))
-                return INVALID
+        if is_profile_path(name):
+            return self.profile_file(name, path)
         known = [*self.profiles, *builtin_profile_names()]
         self.problem(
             path,
@@ -309,6 +341,23 @@ class Checker:
             f"profiles: {', '.join(known)} (or a path to a profile .toml file)",
         )
         return INVALID
+
+    def profile_file(self, name: str, path: str) -> Any:
+        """The regret parameters of a profile file, its path relative to the scenario file's folder."""
+        candidate = Path(name)
+        if self.base_dir is not None and not candidate.is_absolute():
+            candidate = self.base_dir / candidate
+        try:
+            profile = parse_profile(read_toml_text(candidate, "driver profile file"), str(candidate))
+        except UnreadableFile as error:
+            self.problem(path, str(error))
+            return INVALID
+        except ProfileError as error:
+            for problem, line in zip(error.bare, error.lines, strict=True):
+                where = f"{str(candidate)!r}" + (f", line {line}" if line else "")
+                self.problem(path, f"in driver profile file {where}: {problem}")
+            return INVALID
+        return profile.params
 
 
 @lru_cache(maxsize=64)

@@ -66,6 +66,8 @@ def _value(key: Key, path: str) -> dict:
     plain = {"type": key.kind}
     if key.minimum is not None:
         plain["exclusiveMinimum" if key.exclusive else "minimum"] = key.minimum
+    if key.maximum is not None:
+        plain["maximum"] = key.maximum
     if key.default not in (None,) and not key.required:
         plain["default"] = key.default
     if not key.random:
@@ -119,11 +121,24 @@ def _section(title: str, keys: list[Key], note: str) -> list[str]:
     lines = [f"### {title}", ""]
     if note:
         lines += [note[0].upper() + note[1:] + ".", ""]
-    lines += ["| key | type | default | unit | meaning |", "|---|---|---|---|---|"]
+    lines += ["| key | type | default | allowed | unit | meaning |", "|---|---|---|---|---|---|"]
     for k in keys:
         kind = k.kind + (", random" if k.random else "") + (f", schema {k.since}" if k.since > 1 else "")
-        lines.append(f"| `{k.name}` | {kind} | {_default(k)} | {k.unit} | {k.doc} |")
+        lines.append(f"| `{k.name}` | {kind} | {_default(k)} | {_allowed(k)} | {k.unit} | {k.doc} |")
     return lines + [""]
+
+
+def _allowed(key: Key) -> str:
+    """The key's range, as ``> 0 .. 100`` or ``>= 1 .. 16``."""
+    if key.minimum is None and key.maximum is None:
+        return ""
+    low = "" if key.minimum is None else f"{'>' if key.exclusive else '≥'} {_number(key.minimum)}"
+    high = "" if key.maximum is None else f"≤ {_number(key.maximum)}"
+    return ", ".join(part for part in (low, high) if part)
+
+
+def _number(value: float) -> str:
+    return f"{value:,.0f}" if value == int(value) and abs(value) >= 10000 else f"{value:g}"
 
 
 def _default(key: Key) -> str:
