@@ -120,35 +120,36 @@ class FolderLock:
 
     def __init__(self, folder: str | os.PathLike):
         self.folder = Path(folder)
-        self._fd: int | None = None
+        self._file: BinaryIO | None = None  # a file object, so that the lock goes with it when dropped
 
     def acquire(self) -> None:
         path = self.folder / self.NAME
         try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+            file = open(path, "a+b", buffering=0)  # held until release
         except OSError as error:
             raise naming(error, path) from None
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.read(fd, 32).decode("ascii", "replace").strip()
-            os.close(fd)
+            file.seek(0)
+            holder = file.read(32).decode("ascii", "replace").strip()
+            file.close()
             raise FolderBusy(self.folder, int(holder) if holder.isdigit() else None) from None
         except OSError as error:
-            os.close(fd)
+            file.close()
             raise naming(error, path) from None
         try:
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+            file.truncate(0)
+            file.write(f"{os.getpid()}\n".encode("ascii"))
         except OSError as error:
-            os.close(fd)
+            file.close()
             raise naming(error, path) from None
-        self._fd = fd
+        self._file = file
 
     def release(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)  # closing the file releases the lock
-            self._fd = None
+        if self._file is not None:
+            self._file.close()  # closing the file releases the lock
+            self._file = None
 
     def __enter__(self) -> FolderLock:
         self.acquire()

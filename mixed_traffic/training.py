@@ -395,6 +395,7 @@ class Run:
                     f"cannot resume {self.folder}: {path} does not match checkpoint.pt ({problem}); "
                     f"restore the file from a copy, or {START_AFRESH}"
                 )
+            loop["lines"][name] = len(seen.splitlines())  # (checkpoints from before the counts had none)
             self._cut(name, size)  # drop what the checkpoint had not seen
 
     def _cut(self, name: str, size: int) -> None:

@@ -147,6 +147,19 @@ def test_a_record_file_with_other_records_than_the_checkpoint_saw_is_refused(tmp
         train(folder, "ddqn", epochs=6, scenario=short, resume=True, **SETTINGS)
 
 
+def test_a_checkpoint_from_before_the_record_counts_resumes_twice(tmp_path, short):
+    import torch
+
+    folder = tmp_path / "run"
+    train(folder, "ddqn", epochs=4, scenario=short, **SETTINGS)
+    saved = torch.load(folder / "checkpoint.pt", weights_only=True)
+    del saved["loop"]["lines"]
+    torch.save(saved, folder / "checkpoint.pt")
+    train(folder, "ddqn", epochs=6, scenario=short, resume=True, **SETTINGS)
+    train(folder, "ddqn", epochs=8, scenario=short, resume=True, **SETTINGS)
+    assert [r["epoch"] for r in read_jsonl(folder / "epochs.jsonl")] == list(range(8))
+
+
 # Settings on resume
 
 
