@@ -158,7 +158,12 @@ def stage_submission(folder: str) -> str:
     """A world-readable copy of the submission's files (links kept as links, never followed)."""
     staged = tempfile.mkdtemp(prefix="mixed-traffic-submission-")
     target = os.path.join(staged, "files")
-    shutil.copytree(folder, target, symlinks=True)
+    try:
+        shutil.copytree(folder, target, symlinks=True)
+    except (OSError, shutil.Error) as error:
+        shutil.rmtree(staged, ignore_errors=True)
+        reason = str(error).strip().splitlines()[0][:200] if str(error).strip() else type(error).__name__
+        raise SubmissionError(f"cannot copy the files of {folder} for its policy process: {reason}") from None
     for root, _, files in os.walk(staged):
         os.chmod(root, 0o755)
         for name in files:

@@ -60,6 +60,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
                 episodes=args.episodes,
                 limits=Limits(episode_seconds=args.episode_timeout, memory_mb=args.memory_mb),
                 progress=progress,
+                sandboxed=not args.unsandboxed,
             )
         finally:
             bar.close()
@@ -98,6 +99,14 @@ def cmd_evaluate(args) -> int:
         raise CommandError("with several submissions, --out is a folder (each gets NAME.json there)")
     if batch:
         _one_per_name(args.submission, args.submissions)
+    if not args.unsandboxed and args.ray is None:
+        from mixed_traffic.benchmark.sandbox import sandbox_problem
+
+        if sandbox_problem():
+            raise CommandError(
+                f"cannot sandbox the submissions' policies: {sandbox_problem()}; "
+                "or pass --unsandboxed to run without a sandbox (the results say so)"
+            )
     failed = 0
     for target in args.submission:
         try:
@@ -131,6 +140,11 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="results.json", help="results file, or a folder with several submissions")
     p.add_argument("--submissions", default="leaderboard/submissions", help="where submission names are looked up")
     p.add_argument("--episode-timeout", type=float, default=120.0, help="[s] wall clock allowed per episode")
-    p.add_argument("--memory-mb", type=int, default=4096, help="[MiB] address space of each worker")
+    p.add_argument("--memory-mb", type=int, default=4096, help="[MiB] address space of each policy process")
+    p.add_argument(
+        "--unsandboxed",
+        action="store_true",
+        help="run the policies without bubblewrap (no filesystem, network or process isolation); results say so",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate)
