@@ -4,8 +4,9 @@ Each example takes a built-in scenario file and changes it: a key dropped, a val
 swapped for another key's, a type changed, or an extreme (1e308, 2**70, 1e-300, ...).
 What ``validate`` accepts must then run 20 steps with every observation finite and in
 its space, within a time limit per file. The suite runs a small number of examples;
-``MIXED_TRAFFIC_MUTATIONS=10000 pytest tests/test_scenario_mutations.py`` runs the big
-one.
+``MIXED_TRAFFIC_MUTATIONS=10000 pytest tests/test_scenario_mutations.py
+--hypothesis-show-statistics`` runs the big one and says how many files were rejected
+and how many ran.
 """
 
 import copy
@@ -15,7 +16,7 @@ import signal
 import tomllib
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import mixed_traffic
@@ -25,7 +26,7 @@ from mixed_traffic.scenarios.export import scenario_to_file, to_toml
 from mixed_traffic.scenarios.keys import FORMAT
 from mixed_traffic.scenarios.parse import parse
 
-EXAMPLES = int(os.environ.get("MIXED_TRAFFIC_MUTATIONS", "150"))
+EXAMPLES = int(os.environ.get("MIXED_TRAFFIC_MUTATIONS", "500"))
 STEPS = 20
 TIME_LIMIT = 20  # [s] a file that takes longer to load and run its steps counts as a hang
 EXTREMES = [1e308, -1e308, 2**70, -(2**70), 1e-300, -1e-300, 0, 0.0, -0.0, 1, -1, 0.5, 5.0, 9.0, 50.0, 1e6, 2**31]
@@ -147,7 +148,7 @@ def test_a_mutated_file_is_rejected_or_loads_and_runs_with_finite_observations(d
     previous = signal.signal(signal.SIGALRM, _alarm)
     signal.alarm(TIME_LIMIT)
     try:
-        run(text, seed)
+        event("loaded and ran" if run(text, seed) else "rejected")
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)

@@ -268,11 +268,13 @@ def reward_problems(d: dict) -> list[Problem]:
     v_target = reward["v_target"] if reward["v_target"] is not None else ego["target_speed"]
     if v_target is None and reward.get("v_target_of_limit") is not None:
         fraction = reward["v_target_of_limit"]
-        v_target = Uniform(fraction * limit[0], fraction * limit[1])
+        v_target = Uniform(fraction * limit[0], fraction * limit[1])  # every value it takes, one per limit
     v_target = RewardConfig.v_target if v_target is None else v_target
     v_max = reward["v_max"] if reward["v_max"] is not None else road["speed_limit"]
     v_min = reward["v_min"]
-    if not span(v_min)[1] < span(v_target)[0] <= span(v_target)[1] < span(v_max)[0]:
+    follows = isinstance(v_target, Uniform) and reward["v_max"] is None  # both from each draw's speed limit
+    below_max = span(v_target)[1] < span(v_max)[0] or follows  # a fraction < 1 of the limit stays below it
+    if not (span(v_min)[1] < span(v_target)[0] and below_max):
         problems.append(
             Problem(
                 "reward",
