@@ -3,7 +3,9 @@
 ``reproduce(out)`` trains every (agent, seed) in ``out/AGENT/seed-S/`` in parallel, one
 torch thread each, through the benchmark's job runner (local processes, or Ray with
 ``ray_address``), resuming runs that were interrupted and skipping finished ones, then
-writes ``table4.json``, ``table4.md`` and the two figures.
+writes ``table4.json``, ``table4.md`` and the two figures. Local workers die with the
+process that started them (however it dies), and SIGINT or SIGTERM stop every run at its
+next safe point with a checkpoint.
 """
 
 from __future__ import annotations

@@ -10,16 +10,22 @@ A run folder holds:
 | ``checkpoint.pt``| everything needed to resume, rewritten atomically (see below)              |
 | ``model.pt``    | the final weights only (small: what a submission ships)                      |
 | ``summary.json``| the run's figures, written at the end                                       |
+| ``run.lock``    | locked by the process training into the folder, which it names              |
 
 A run killed at any moment resumes with ``resume=True`` from its last checkpoint: the
-record files are cut back to what the checkpoint had seen and the epochs after it are
-played again, exactly as before (resuming is exact), so no completed epoch's record is
-lost and none is written twice. The checkpoint is rewritten after an epoch once
-``checkpoint_seconds`` have passed since the last one (30 s; 0: after every epoch),
-after every evaluation and at the end: with a full replay buffer it is ~10 MB and ~0.1 s
-to write, which after every epoch would be a fifth of a reproduction's time.
+record files are checked against what the checkpoint saw of them (bytes, whole lines,
+records; a file cut or edited since is refused, never appended to), cut back to it, and
+the epochs after it are played again, exactly as before (resuming is exact), so no
+completed epoch's record is lost and none is written twice. A run without a checkpoint
+yet trains again from epoch 0, its record files emptied. The settings that decide the
+records must be the run's own (:data:`RECORD_SHAPING`); ``epochs`` may grow. The
+checkpoint is rewritten after an epoch once ``checkpoint_seconds`` have passed since the
+last one (30 s; 0: after every epoch), after every evaluation, at a stop (SIGINT,
+SIGTERM: :meth:`Run.run`) and at the end: with a full replay buffer it is ~10 MB and
+~0.1 s to write, which after every epoch would be a fifth of a reproduction's time.
 Checkpoints hold tensors and plain values only and load with
-``torch.load(weights_only=True)``.
+``torch.load(weights_only=True)``. The folder is locked (``run.lock``) by the process
+training into it. docs/training.md says how to recover from each fault.
 
 Seeds: training epoch ``e`` of seed ``s`` resets the env with ``s * 100_000 + e``;
 evaluation episodes use ``EVAL_SEED_BASE + s * 1_000 + i`` (never a training seed).
