@@ -2,8 +2,8 @@
 
 Only complete deployment results of one suite go on the board (a narrowed run is a quick
 look, not a score). A submission's training-track results (``NAME.training.json``), when
-present, add its measured training collisions. Before anything is written, every complete
-results file is checked: its figures against its own records
+present, add its measured training collisions. Before anything is written, every results
+file is checked: its figures against its own records
 (:func:`~mixed_traffic.benchmark.results.results_problem`), its name against its file name
 and its submission folder, and the folder's files against the hash it records; one bad
 file and nothing is written (:class:`Refused`). The page is one static file: the data,
@@ -24,8 +24,6 @@ from mixed_traffic.benchmark.scoring import RANKING_RULE, rank_key
 from mixed_traffic.benchmark.submission import SubmissionError, link_problem, load_submission
 from mixed_traffic.fileio import atomic_write
 
-__all__ = ["Board", "Entry", "Refused", "build", "first_difference", "load_board", "stored_results", "verify_one"]
-
 PROVENANCE_KEYS = ("commit", "package_version")  # differ between checkouts, not between evaluations
 COLUMNS = (  # (key in overall, heading, format)
     ("collision_ratio", "Collision ratio", "pct"),
@@ -39,11 +37,23 @@ COLUMNS = (  # (key in overall, heading, format)
 )
 
 
+UNSANDBOXED = "unsandboxed"
+UNSANDBOXED_NOTE = (
+    "unsandboxed: evaluated with `--unsandboxed`, the policy outside the sandbox, where nothing kept it "
+    "from the env or from its own score."
+)
+
+
 @dataclass(frozen=True)
 class Entry:
     name: str
     results: dict
     training: dict | None  # the training-track results, if any
+
+    @property
+    def sandboxed(self) -> bool:
+        """False if either track's results were evaluated without the sandbox."""
+        return all(r.get("sandboxed", True) for r in (self.results, self.training) if r is not None)
 
 
 @dataclass(frozen=True)
@@ -184,12 +194,14 @@ def markdown(board: Board) -> str:
     for rank, e in enumerate(board.entries, start=1):
         o = e.results["overall"]
         low, high = o["collision_ratio_ci95"]
-        cells = [str(rank), escape_markdown(e.name)]
+        cells = [str(rank), escape_markdown(e.name) + ("" if e.sandboxed else f" ({UNSANDBOXED})")]
         for key, _, kind in COLUMNS:
             text = _fmt(o[key], kind)
             cells.append(f"{text} [{_fmt(low, 'pct')}, {_fmt(high, 'pct')}]" if key == "collision_ratio" else text)
         cells.append(_training_cell(e))
         lines.append("| " + " | ".join(cells) + " |")
+    if not all(e.sandboxed for e in board.entries):
+        lines += ["", UNSANDBOXED_NOTE]
     lines += ["", "## Per scenario: collision ratio / mean return", ""]
     scenarios = list(board.entries[0].results["scenarios"]) if board.entries else []
     lines.append("| Submission | " + " | ".join(escape_markdown(n) for n in scenarios) + " |")

@@ -7,7 +7,17 @@ Every text from a results file is HTML-escaped where it is written, and a link b
 from __future__ import annotations
 
 from mixed_traffic.benchmark.scoring import RANKING_RULE
-from mixed_traffic.leaderboard import COLUMNS, Board, Entry, _fmt, _training_cell, escape, safe_link
+from mixed_traffic.leaderboard import (
+    COLUMNS,
+    UNSANDBOXED,
+    UNSANDBOXED_NOTE,
+    Board,
+    Entry,
+    _fmt,
+    _training_cell,
+    escape,
+    safe_link,
+)
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; }
@@ -18,6 +28,7 @@ td.name, th.name { text-align: left; }
 th[aria-sort="ascending"]::after { content: " \\25B2"; }
 th[aria-sort="descending"]::after { content: " \\25BC"; }
 .ci { color: #777; font-size: 0.85em; }
+.unsandboxed { color: #b00; font-size: 0.85em; }
 """
 
 SCRIPT = """
@@ -52,6 +63,8 @@ def _row(rank: int, e: Entry) -> str:
     low, high = o["collision_ratio_ci95"]
     link = safe_link(e.results["submission"].get("link"))
     name = f'<a href="{escape(link)}" rel="nofollow noopener">{escape(e.name)}</a>' if link else escape(e.name)
+    if not e.sandboxed:
+        name += f' <span class="unsandboxed">{UNSANDBOXED}</span>'
     cells = [_cell(str(rank), rank), _cell(name, e.name, "name")]
     for key, _, kind in COLUMNS:
         text = escape(_fmt(o[key], kind))
@@ -152,6 +165,7 @@ def page(board: Board) -> str:
 <p>Suite <b>{escape(board.suite)}</b>, deployment track. {escape(RANKING_RULE)}
 Click a column heading to sort by it. The protocol: <code>docs/benchmark.md</code>.</p>
 {_table(board)}
+{"" if all(e.sandboxed for e in board.entries) else f'<p class="unsandboxed">{escape(UNSANDBOXED_NOTE)}</p>'}
 <h2>Collision ratio against mean return</h2>
 {_plot(board)}
 <h2>Per scenario</h2>

@@ -374,3 +374,22 @@ def test_text_from_results_renders_as_text_in_the_markdown_board():
     rows = [row for row in rendered.split("<tr>") if "<td>" in row]
     shown = [row.split("<td>")[2].split("</td>")[0] for row in rows[: len(names)]]  # rank, then the name
     assert [html.unescape(cell) for cell in shown] == [n.replace("\n", " ") for n in names]
+
+
+def test_an_unsandboxed_run_is_marked_on_the_board(board, capsys):
+    edit(board, "rule-based.json", lambda d: d.update(sandboxed=False))
+    status, lines = build(board, capsys)
+    assert status == 0 and lines == []
+    rows = [line for line in (board / "README.md").read_text().splitlines() if line.startswith("| ")]
+    marked = [row.split(" | ")[1] for row in rows if "(unsandboxed)" in row]
+    assert marked == ["rule-based (unsandboxed)"]
+    page = (board / "index.html").read_text()
+    assert page.count('<span class="unsandboxed">unsandboxed</span>') == 1
+    row = next(r for r in page.split("<tr ") if r.startswith('data-name="rule-based"'))
+    assert "unsandboxed" in row
+
+
+@pytest.mark.parametrize("value", [True, "no", 0, None])
+def test_sandboxed_is_false_or_absent(board, capsys, value):
+    edit(board, "rule-based.json", lambda d: d.update(sandboxed=value))
+    assert_refused(board, capsys, "rule-based.json", "sandboxed must be false where present")

@@ -357,6 +357,8 @@ def results_problem(data) -> str | None:
         _need(data["track"] in ("deployment", "training"), "track", "deployment or training", data["track"])
         for key in ("package_version", "commit"):
             _need(_is_str(data[key]), key, "a string", data[key])
+        if "sandboxed" in data:  # only runs with --unsandboxed say so
+            _need(data["sandboxed"] is False, "sandboxed", "false where present", data["sandboxed"])
         _submission(data["submission"])
         suite = SUITES[data["suite"]]
         names, episodes = _narrowing(data, suite)
