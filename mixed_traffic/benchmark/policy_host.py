@@ -58,7 +58,7 @@ class Host:
                 return
             try:
                 if kind == b"A":
-                    answer = protocol.reply("action", self._act(memoryview(body)[1:]))
+                    answer = protocol.reply("action", self._act(body))
                 else:
                     {b"T": self._task, b"E": self._episode, b"F": self._finish}[bytes(kind)](memoryview(body)[1:])
                     answer = protocol.reply("ok")

@@ -64,22 +64,24 @@ def encode_act(observation, snapshot, explore: bool, transition: tuple[float, bo
     flags = (EXPLORE if explore else 0) | (TRANSITION if transition is not None else 0)
     n = len(snapshot.names)
     parts = [
+        b"A",
         ACT_HEAD.pack(flags, bool(terminated), float(reward), n, float(snapshot.time), len(names)),
         names,
+        bytes(-(1 + ACT_HEAD.size + len(names)) % 8),  # the arrays start 8-byte aligned: numpy is slow on others
         np.asarray(observation, OBSERVATION_DTYPE).tobytes(),
     ]
     for name in ("x", "y", "speed", "lateral_speed", "length", "width"):
         parts.append(np.asarray(getattr(snapshot, name), SNAPSHOT_DTYPE).tobytes())
     parts.append(np.asarray(snapshot.mv_observations, MV_OBSERVATION_DTYPE).tobytes())
-    return frame(b"A" + b"".join(parts))
+    return frame(b"".join(parts))
 
 
-def decode_act(body: memoryview, observation_size: int, mv_observation_size: int):
-    """``(observation, snapshot fields, explore, transition or None)`` of an act request's body."""
-    flags, terminated, reward, n, time, names_length = ACT_HEAD.unpack_from(body, 0)
-    at = ACT_HEAD.size
+def decode_act(body, observation_size: int, mv_observation_size: int):
+    """``(observation, snapshot fields, explore, transition or None)`` of an act request (``body`` from its ``A``)."""
+    flags, terminated, reward, n, time, names_length = ACT_HEAD.unpack_from(body, 1)
+    at = 1 + ACT_HEAD.size
     names = tuple(bytes(body[at : at + names_length]).decode().split("\0"))
-    at += names_length
+    at += names_length + (-at - names_length) % 8
 
     def take(dtype, count):
         nonlocal at
