@@ -154,9 +154,9 @@ def read_checkpoint(
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:
         return torch.load(path, weights_only=True, map_location="cpu")
-    except OSError as error:  # the file is there but cannot be read (permissions, a failing disk)
+    except PermissionError as error:
         raise CheckpointError(f"checkpoint {path} cannot be read: {error.strerror or error}") from None
-    except (RuntimeError, EOFError, ValueError, pickle.UnpicklingError, zipfile.BadZipFile) as error:
+    except (RuntimeError, EOFError, ValueError, OSError, pickle.UnpicklingError, zipfile.BadZipFile) as error:
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise CheckpointError(f"checkpoint {path} is truncated or corrupted ({reason[:200]}); {advice}") from None
 
