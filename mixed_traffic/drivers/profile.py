@@ -128,15 +128,15 @@ def builtin_profile_names() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def is_profile_path(text: str) -> bool:
-    """Whether a driver named ``text`` means a file (it ends in .toml or has a folder in it)."""
+def looks_like_path(text: str) -> bool:
+    """Whether a name means a file rather than a built-in name: it ends in .toml or has a folder in it."""
     return text.endswith(".toml") or "/" in text or os.sep in text
 
 
 def load_profile(profile: str | os.PathLike) -> DriverProfile:
     """A built-in profile by name, or a profile file by path."""
     text = str(profile)
-    if isinstance(profile, os.PathLike) or is_profile_path(text) or Path(text).is_file():
+    if isinstance(profile, os.PathLike) or looks_like_path(text) or Path(text).is_file():
         try:
             body = read_toml_text(text, "driver profile file")
         except UnreadableFile as error:

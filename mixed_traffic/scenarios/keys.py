@@ -1,4 +1,8 @@
-"""The scenario format, defined once: every key, its type, default, unit and meaning.
+"""The scenario format, defined once: every key, its type, default, range, unit and meaning.
+
+Every number has a range: a file within them never crashes, hangs or gives a non-finite
+observation (ranges between keys, such as speeds within the vehicles' ``max_speed``, are
+checked in :mod:`~.check`).
 
 The loader validates files against :data:`FORMAT`, the JSON Schema for editors is
 generated from it (:func:`mixed_traffic.scenarios.reference.json_schema`), and so is the

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import tomllib
 from importlib import resources
 from pathlib import Path
 
-from mixed_traffic.drivers.profile import UnreadableFile, read_toml_text
+from mixed_traffic.drivers.profile import UnreadableFile, looks_like_path, read_toml_text
 from mixed_traffic.scenarios.build import build
 from mixed_traffic.scenarios.model import Scenario, ScenarioError, did_you_mean
 from mixed_traffic.scenarios.parse import Template, parse
@@ -40,14 +41,15 @@ def builtin_descriptions() -> list[dict]:
 def load_template(scenario: str | Path) -> Template:
     """A built-in scenario by name, or a scenario file by path, checked but not drawn."""
     text = str(scenario)
-    if isinstance(scenario, Path) or text.endswith(".toml") or Path(text).exists() or "/" in text:
+    names = builtin_names()
+    builtin = text in names and not isinstance(scenario, os.PathLike) and not Path(text).is_file()
+    if not builtin and (isinstance(scenario, os.PathLike) or looks_like_path(text) or Path(text).exists()):
         path = Path(text)
         try:
             body = read_toml_text(path, "scenario file")
         except UnreadableFile as error:
             raise ScenarioError(str(error)) from None
         return parse(body, str(path), path.parent)
-    names = builtin_names()
     if text not in names:
         raise ScenarioError(
             f"unknown scenario {text!r}{did_you_mean(text, names)}; "

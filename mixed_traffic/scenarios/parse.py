@@ -22,8 +22,8 @@ from mixed_traffic.drivers.profile import (
     ProfileError,
     UnreadableFile,
     builtin_profile_names,
-    is_profile_path,
     load_profile,
+    looks_like_path,
     parse_profile,
     read_toml_text,
 )
@@ -332,7 +332,7 @@ class Checker:
             return self.profiles[name]
         if name in builtin_profile_names():
             return _builtin_profile(name)
-        if is_profile_path(name):
+        if looks_like_path(name):
             return self.profile_file(name, path)
         known = [*self.profiles, *builtin_profile_names()]
         self.problem(
