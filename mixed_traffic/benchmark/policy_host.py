@@ -147,7 +147,7 @@ def main() -> None:
     parser.add_argument("--submission", required=True, help="the submission's folder (read-only)")
     parser.add_argument("--uid", type=int, help="give up root for this uid first")
     parser.add_argument("--memory-mb", type=int, required=True)
-    parser.add_argument("--processes", type=int, required=True)
+    parser.add_argument("--processes", type=int, required=True, help="0: no limit")
     parser.add_argument("--file-mb", type=int, required=True)
     args = parser.parse_args()
     if args.uid is not None:
@@ -155,7 +155,8 @@ def main() -> None:
     _limit(resource.RLIMIT_CORE, 0)
     _limit(resource.RLIMIT_NOFILE, 256)
     _limit(resource.RLIMIT_FSIZE, args.file_mb * 2**20)
-    _limit(resource.RLIMIT_NPROC, args.processes)
+    if args.processes:
+        _limit(resource.RLIMIT_NPROC, args.processes)
     import torch
 
     import mixed_traffic  # noqa: F401  (the harness's modules, imported before the memory limit)

@@ -186,7 +186,9 @@ class PolicyProcess:
         os.set_blocking(self._to_host, False)
         host = [sys.executable, "-I", "-m", "mixed_traffic.benchmark.policy_host"]
         host += ["--read-fd", str(to_host), "--write-fd", str(from_host)]
-        host += ["--memory-mb", str(limits.memory_mb), "--processes", str(limits.processes)]
+        # unsandboxed, a process count would be the user's whole count (and root has none)
+        processes = limits.processes if sandboxed else 0
+        host += ["--memory-mb", str(limits.memory_mb), "--processes", str(processes)]
         host += ["--file-mb", str(limits.file_mb)]
         self._scratch, self._closed = None, False
         if sandboxed:

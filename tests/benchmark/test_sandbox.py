@@ -62,8 +62,8 @@ def harness_objects():
     import mixed_traffic.env.parallel
     import mixed_traffic.world.world
 
-    env = mixed_traffic.env
-    kinds = (env.ego.EgoEnv, env.parallel.MixedTrafficParallelEnv, mixed_traffic.world.world.World)
+    envs = mixed_traffic.env
+    kinds = (envs.ego.EgoEnv, envs.parallel.MixedTrafficParallelEnv, mixed_traffic.world.world.World)
     found = [type(o).__name__ for o in gc.get_objects() if isinstance(o, kinds) or type(o).__name__ == "Task"]
     for frame in sys._current_frames().values():
         while frame is not None:
@@ -353,3 +353,17 @@ def test_without_bubblewrap_evaluation_refuses_unless_asked_and_then_says_so(
     results = json.loads((tmp_path / "cruise.json").read_text())
     assert results["sandboxed"] is False
     assert results["scenarios"]["paper-two-lane"]["episode_records"]["outcome"] == ["reached-end"] * 2
+
+
+def test_a_ray_task_plays_its_grid_task_through_the_same_sandbox(tmp_path, tiny_suite):
+    from mixed_traffic.benchmark.ray_runner import _run_one
+    from mixed_traffic.benchmark.sandbox import Limits, Task
+
+    snoop = add(tmp_path, "snoop", "Snoop")
+    seeds = tuple(tiny_suite.scenario("paper-random").seeds(2))
+    local, _ = run(snoop, tiny_suite, scenarios=["paper-random"])
+    status, records = _run_one(load_submission(snoop), Task("paper-random", seeds), Limits())
+    assert status == "ok"
+    assert [r["fingerprint"] for r in records] == local["scenarios"]["paper-random"]["episode_records"]["fingerprint"]
+    status, message = _run_one(load_submission(add(tmp_path, "stall", "Stall")), Task("paper-random", seeds), Limits(3))
+    assert status == "error" and "stopped responding" in message
