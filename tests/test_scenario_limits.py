@@ -79,7 +79,7 @@ def test_an_inflow_rate_and_speeds_have_their_limits_too(write_scenario):
 
 
 def test_overrides_are_held_to_the_same_ranges():
-    with pytest.raises(ScenarioError, match=r"dt: got 5.0, expected a number >= 0.001 and <= 0.2"):
+    with pytest.raises(ScenarioError, match=r"dt must be >= 0.001 and <= 0.2 \(s\), got 5.0"):
         mixed_traffic.parallel_env("paper-two-lane", dt=5.0)
     with pytest.raises(ScenarioError, match="decision_steps"):
         mixed_traffic.parallel_env("paper-two-lane", decision_steps=2**70)

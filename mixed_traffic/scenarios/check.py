@@ -39,14 +39,40 @@ def known(table: Any, *keys: str) -> bool:
     return ok(table) and ok(*(table[k] for k in keys))
 
 
+# Scenario fields that are keys of a file's tables: an override's problem is named by its field.
+FIELD_KEYS = {
+    "episode.dt": "dt",
+    "episode.decision_steps": "decision_steps",
+    "episode.time_limit": "time_limit",
+    "episode.terminate_on": "terminate_on",
+    "road.speed_limit": "speed_limit",
+    "actions.lateral_speed": "lateral_speed",
+    "actions.acceleration": "acceleration",
+    "sensing.ego_range": "ego_sensing_range",
+    "sensing.mv_range": "mv_sensing_range",
+}
+
+
 def check_scenario(s: Scenario) -> list[Problem]:
     """Problems of a concrete scenario (after overrides): its values checked as a file's would be."""
+    import dataclasses
+
     from mixed_traffic.scenarios.export import scenario_to_file
-    from mixed_traffic.scenarios.parse import Checker
+    from mixed_traffic.scenarios.keys import FORMAT
+    from mixed_traffic.scenarios.parse import Checker, expected
 
     checker = Checker("overrides", None)
     resolved = checker.file(scenario_to_file(s))
-    return checker.problems + check_template(resolved)
+    problems = []
+    for p in checker.problems + check_template(resolved):
+        field = FIELD_KEYS.get(p.path)
+        if field is not None and p.message.startswith("got "):
+            table, name = p.path.split(".")
+            key = dataclasses.replace(FORMAT.child(table).child(name), random=False)
+            allowed = expected(key).removeprefix("a number ").removeprefix("an integer ")
+            p = Problem(field, f"{field} must be {allowed}, got {getattr(s, field)!r}")
+        problems.append(p)
+    return problems
 
 
 def check_template(d: dict) -> list[Problem]:
