@@ -7,7 +7,7 @@
     name = "pilot-subject"          # required
     description = "The paper's Table I subject (one pilot driver, 83.33% accuracy)."
 
-    [regret]                        # the regret model's parameters (the paper, Sec. II)
+    [regret]                        # the regret model's parameters (the paper, Sec. III)
     sigma1 = 10.1795
     sigma2 = 0.1130
     sigma3 = 0.5108

@@ -58,7 +58,7 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """The ego's reward r = w_s r_s + w_v r_v + w_c r_c + w_h r_h (SPEC §2, Table §5)."""
+    """The ego's reward r = w_s r_s + w_v r_v + w_c r_c + w_h r_h (the paper, Sec. IV-A; its values as defaults)."""
 
     w_s: float = 2000.0  # collision weight
     w_v: float = 10.0  # stable-speed weight
@@ -74,7 +74,7 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """The safety supervisor's prediction (SPEC §3)."""
+    """The safety supervisor's prediction (the paper, Sec. IV-B)."""
 
     t_pred: float = 0.7  # [s] prediction horizon
     d_s: float = 18.0  # [m] same-lane gap below which a projected state is unsafe
