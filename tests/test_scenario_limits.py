@@ -212,7 +212,7 @@ def test_a_count_is_checked_at_its_largest_and_needs_a_spacing(write_scenario):
     )
     assert "missing" in problems_of(COUNTED.replace("spacing = 20.0\n", ""), write_scenario)["mvs[0].spacing"]
     clash = COUNTED + "[[mvs]]\nlane = 0\nx = 101.0\nspeed = 6.0\nbest_speed = 9.0\n"
-    assert "mv car_3 and mv 'mv_1' overlap" in problems_of(clash, write_scenario)["mvs[1]"]
+    assert "mv 'car_3' and mv 'mv_1' overlap" in problems_of(clash, write_scenario)["mvs[1]"]
 
 
 def test_the_reward_target_can_follow_a_drawn_speed_limit(write_scenario):
@@ -264,3 +264,17 @@ def test_the_render_legend_is_drawn_at_the_top_right_only_when_asked():
     orange = np.all(with_legend[:20] == (255, 160, 0), axis=2)
     assert orange.sum() >= 81  # the swatch of a blocked MV's decision
     env.close()
+
+
+def test_a_file_may_stand_for_at_most_20000_vehicles(write_scenario):
+    tables = "".join(
+        f"[[mvs]]\nlane = {k % 2}\nx = {10.0 + (k // 2) * 5000.0}\ncount = 1000\nspacing = 5.0\n"
+        "speed = 1.0\nbest_speed = 1.0\n"
+        for k in range(21)
+    )
+    text = BASE.replace("length = 300.0", "length = 60000.0").replace("lane = 1", "lane = 1\nx = 59000.0", 1)
+    text = text.replace("x = 20.0\n", "", 1).split("[[mvs]]")[0] + tables
+    problems = problems_of(text, write_scenario)
+    assert problems == {
+        "mvs": "the file has up to 21,000 MVs and inflow vehicles (counts and slots at their largest); at most 20,000"
+    }

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mixed_traffic.scenarios.distributions import Uniform, options, span
+from mixed_traffic.scenarios.keys import MAX_VEHICLES
 from mixed_traffic.scenarios.model import Problem, RewardConfig, Scenario
 from mixed_traffic.scenarios.parse import INVALID
 
@@ -131,7 +132,7 @@ def check_template(d: dict) -> list[Problem]:
         spacing = mv["spacing"] or 0.0
         for k in range(members):
             shift = k * spacing
-            starts.append(Start(f"mv {name}_{k}", f"mvs[{i}]", mv["lane"], low + shift, high + shift, i))
+            starts.append(Start(f"mv '{name}_{k}'", f"mvs[{i}]", mv["lane"], low + shift, high + shift, i))
     for i, stream in enumerate(d["inflow"] if ok(d["inflow"]) else []):
         prefix = stream["name"] or f"in{i}"
         if ok(prefix, stream["slots"]):
@@ -145,6 +146,14 @@ def check_template(d: dict) -> list[Problem]:
     if car is not None:
         problems += overlap_problems(starts, n_lanes, car)
     problems += name_problems(names)
+    if len(names) > MAX_VEHICLES:
+        problems.append(
+            Problem(
+                "mvs",
+                f"the file has up to {len(names):,} MVs and inflow vehicles (counts and slots at their largest); "
+                f"at most {MAX_VEHICLES:,}",
+            )
+        )
     problems += reward_problems(d)
     return problems
 

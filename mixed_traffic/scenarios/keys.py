@@ -31,6 +31,7 @@ REQUIRED = object()  # the default of a key that must be given
 MAX_LANES = 16
 MAX_SLOTS = 1000  # inflow vehicles a stream may send
 MAX_COUNT = 1000  # MVs one [[mvs]] table may stand for
+MAX_VEHICLES = 20_000  # MVs and inflow slots of a file, all tables together (a step then takes ~1.5 s)
 MAX_LENGTH = 100_000.0  # [m] of road
 MAX_SPEED = 100.0  # [m/s] any speed in the file; vehicle speeds are also held to [vehicle] max_speed
 MAX_TIME = 3600.0  # [s] of an episode

@@ -207,7 +207,9 @@ class Scenario:
         updated = dataclasses.replace(self, **changes, overrides=self.overrides + tuple(overrides.items()))
         problems = check_scenario(updated)
         if problems:
-            raise ScenarioError(source="overrides", problems=problems)
+            from mixed_traffic.scenarios.parse import cap
+
+            raise ScenarioError(source="overrides", problems=cap(problems))
         return updated
 
 
