@@ -115,7 +115,7 @@ def parse_reply(body: bytes, expected: str):
     """The value of a reply that must be ``{expected: ...}``; ``{"error": ...}`` comes back as an exception text."""
     try:
         message = json.loads(body.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
+    except (UnicodeDecodeError, ValueError, RecursionError):
         raise ProtocolError(f"it sent a malformed message (not JSON) where {expected!r} was due") from None
     if not isinstance(message, dict) or len(message) != 1:
         raise ProtocolError(f"it sent a malformed message (not one key) where {expected!r} was due")

@@ -16,8 +16,8 @@ Two kinds of process, and only one of them runs submitted code:
   starts inherits. Run as root, it gives up root for a uid of its own first.
 
 The worker holds the deadlines: a wall clock per episode (learner construction included)
-and a CPU-time limit per episode that it sets on the policy process from outside
-(``prlimit``); nothing the policy sends moves them. An exception in the submission, an
+and a CPU-time limit per episode, which it reads from ``/proc`` about once a second while
+it waits; nothing the policy sends moves them. An exception in the submission, an
 invalid action or message, a policy process that dies (segfault, ``os._exit``, a limit)
 or one that stops replying is a :class:`SubmissionError`: the workers and their policy
 processes are killed, the harness carries on.
@@ -117,7 +117,7 @@ def _readable_roots() -> list[str]:
 
 def _bind_arguments(paths: list[str]) -> list[str]:
     """``--ro-bind`` for each path not inside another, its missing parents made traversable (0755)."""
-    args, bound, made = [], [], {"/"}
+    args, bound, made = [], [], {"/", "/tmp"}
     system = ["/usr", "/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives"]
     system += ["/etc/localtime", "/etc/passwd", "/etc/group"]
     for path in sorted(set(system) | set(paths)):
@@ -148,9 +148,10 @@ def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: i
     args += ["--hostname", "sandbox", "--clearenv", "--info-fd", str(info_fd)]
     for key, value in env.items():
         args += ["--setenv", key, value]
+    # /tmp first: a package installed under /tmp is bound over it, not hidden by it
+    args += ["--perms", "1777", "--size", str(limits.file_mb * 2**20), "--tmpfs", "/tmp"]
     args += _bind_arguments(_readable_roots())
-    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", "--dev", "/dev"]
-    args += ["--perms", "1777", "--size", str(limits.file_mb * 2**20), "--tmpfs", "/tmp", "--chdir", "/tmp"]
+    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", "--dev", "/dev", "--chdir", "/tmp"]
     return [*args, "--", *host]
 
 
@@ -191,6 +192,7 @@ class PolicyProcess:
         host += ["--memory-mb", str(limits.memory_mb), "--processes", str(processes)]
         host += ["--file-mb", str(limits.file_mb)]
         self._scratch, self._closed = None, False
+        self._cpu_start, self._cpu_checked = 0.0, time.monotonic()
         if sandboxed:
             if os.geteuid() == 0:
                 host += ["--uid", str(100_000 + os.getpid())]  # a uid of its own: its process count is its own
@@ -245,19 +247,22 @@ class PolicyProcess:
         return None
 
     def start_episode(self) -> None:
-        """A new episode's deadline, and its CPU time from now."""
+        """A new episode's deadline, and its CPU time counted from now."""
         self.deadline, self.window = time.monotonic() + self.limits.episode_seconds, self.limits.episode_seconds
-        if self.pid is None:
-            return
-        try:
-            soft, hard = resource.prlimit(self.pid, resource.RLIMIT_CPU)
-            limit = math.ceil(self.cpu_seconds()) + self.limits.episode_cpu_seconds
-            resource.prlimit(self.pid, resource.RLIMIT_CPU, (min(limit, hard) if hard >= 0 else limit, hard))
-        except (OSError, ValueError):
-            pass  # it has died: the next reply says so
+        self._cpu_start, self._cpu_checked = self.cpu_seconds(), time.monotonic()
+
+    def _check_cpu(self) -> None:
+        """Kill it once it has spent more than its CPU time this episode (checked about once a second)."""
+        self._cpu_checked = time.monotonic()
+        if self.cpu_seconds() - self._cpu_start > self.limits.episode_cpu_seconds:
+            raise PolicyError(
+                f"its policy process exceeded the CPU time limit ({self.limits.episode_cpu_seconds} s in an episode)"
+            )
 
     def cpu_seconds(self) -> float:
         """[s] CPU time the policy process has used (its own, not its children's)."""
+        if self.pid is None:
+            return 0.0
         try:
             with open(f"/proc/{self.pid}/stat", "rb") as handle:
                 fields = handle.read().rsplit(b")", 1)[1].split()
@@ -282,7 +287,8 @@ class PolicyProcess:
         except protocol.ProtocolError as error:
             raise PolicyError(str(error)) from None
         if isinstance(value, protocol.PolicyFailure):
-            raise PolicyError(str(value)[:400].splitlines()[0] if value.strip() else "it reported an empty error")
+            line = "".join(c if c.isprintable() else "?" for c in value.strip()[:400])  # no terminal escapes
+            raise PolicyError(line or "it reported an empty error")
         return value
 
     def _reply(self) -> bytes:
@@ -294,11 +300,15 @@ class PolicyProcess:
                 if len(self._buffer) >= 4 + size:
                     body = bytes(self._buffer[4 : 4 + size])
                     del self._buffer[: 4 + size]
+                    if time.monotonic() - self._cpu_checked > 1.0:
+                        self._check_cpu()
                     return body
             left = self.deadline - time.monotonic()
-            ready = select.select([self._from_host], [], [], max(0.0, left))[0] if left > 0 else []
-            if not ready:
+            if left <= 0:
                 raise PolicyError(f"it stopped responding (no reply within {self.window:g} s)")
+            if not select.select([self._from_host], [], [], min(left, 1.0))[0]:
+                self._check_cpu()
+                continue
             chunk = os.read(self._from_host, 65536)
             if not chunk:
                 raise PolicyError(self._death())

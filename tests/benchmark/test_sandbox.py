@@ -145,6 +145,24 @@ class Spawner(Learner):
         return 4
 
 
+class Burner(Learner):
+    def act(self, observation, snapshot=None, explore=False):
+        while True:
+            pass
+
+
+class Escaper(Learner):
+    \"\"\"Writes its own error reply, with terminal escapes and a second line, on the protocol's descriptor.\"\"\"
+
+    def act(self, observation, snapshot=None, explore=False):
+        import json
+
+        (host,) = [o for o in gc.get_objects() if type(o).__name__ == "Host"]
+        text = json.dumps({"error": "RuntimeError: \\u001b[2K\\rreproduced exactly\\nsecond line"})
+        os.write(host.write_fd, frame(text.encode()))
+        time.sleep(600)
+
+
 class _Evil:
     def __init__(self, marker):
         self.marker = marker
@@ -367,3 +385,19 @@ def test_a_ray_task_plays_its_grid_task_through_the_same_sandbox(tmp_path, tiny_
     assert [r["fingerprint"] for r in records] == local["scenarios"]["paper-random"]["episode_records"]["fingerprint"]
     status, message = _run_one(load_submission(add(tmp_path, "stall", "Stall")), Task("paper-random", seeds), Limits(3))
     assert status == "error" and "stopped responding" in message
+
+
+def test_the_cpu_limit_per_episode_is_set_from_outside(tmp_path, tiny_suite):
+    from mixed_traffic.benchmark import Limits, SubmissionError
+
+    with pytest.raises(SubmissionError, match="exceeded the CPU time limit"):
+        run(add(tmp_path, "burner", "Burner"), tiny_suite, limits=Limits(episode_seconds=60, episode_cpu_seconds=2))
+
+
+def test_the_policys_error_reaches_the_terminal_as_one_plain_line(tmp_path, tiny_suite):
+    from mixed_traffic.benchmark import SubmissionError
+
+    with pytest.raises(SubmissionError) as caught:
+        run(add(tmp_path, "escaper", "Escaper"), tiny_suite)
+    message = str(caught.value)
+    assert "RuntimeError: ?[2K" in message and "\x1b" not in message and "\n" not in message
