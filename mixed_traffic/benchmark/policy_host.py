@@ -1,4 +1,4 @@
-"""The program a submission's policy runs in: ``python -I -m mixed_traffic.benchmark.policy_host``.
+"""The program a submission's policy runs in (:func:`main`, with the arguments below).
 
 Started by :class:`mixed_traffic.benchmark.sandbox.PolicyProcess` (inside bubblewrap,
 unless the run is unsandboxed). Before any submitted code is imported it gives up root

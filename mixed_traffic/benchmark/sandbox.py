@@ -47,9 +47,12 @@ from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any
 
+import mixed_traffic
 from mixed_traffic.benchmark import protocol
 from mixed_traffic.benchmark.submission import Submission, SubmissionError
 
+# The policy host, from the very source tree this harness runs (not whichever one sys.path would find)
+_HOST = "import sys; sys.path.insert(0, {root!r}); from mixed_traffic.benchmark.policy_host import main; main()"
 GRACE_SECONDS = 30.0  # [s] the harness waits this much longer on a worker than the worker on its policy
 SANDBOX_SUBMISSION = "/submission"  # where the policy process sees the submission's files
 
@@ -106,8 +109,6 @@ def _namespaces() -> list[str]:
 
 def _readable_roots() -> list[str]:
     """What the policy process needs to see: the Python installation, its packages, this package."""
-    import mixed_traffic
-
     paths = {sys.prefix, sys.base_prefix, sys.exec_prefix, str(Path(mixed_traffic.__file__).parent.parent)}
     paths.update(p for p in sys.path if p and os.path.isdir(p))
     paths.update([os.path.dirname(sys.executable), os.path.dirname(os.path.realpath(sys.executable))])
@@ -185,7 +186,7 @@ class PolicyProcess:
         self._from_host, from_host = os.pipe()
         info_read, info_write = os.pipe()
         os.set_blocking(self._to_host, False)
-        host = [sys.executable, "-I", "-m", "mixed_traffic.benchmark.policy_host"]
+        host = [sys.executable, "-I", "-c", _HOST.format(root=str(Path(mixed_traffic.__file__).parent.parent))]
         host += ["--read-fd", str(to_host), "--write-fd", str(from_host)]
         # unsandboxed, a process count would be the user's whole count (and root has none)
         processes = limits.processes if sandboxed else 0
