@@ -21,11 +21,18 @@ import sys
 
 
 def _drop_root(uid: int) -> None:
+    import ctypes
+    import signal
+
     os.setgroups([])
     os.setgid(uid)
     os.setuid(uid)  # from root to another uid: every capability goes too
     if os.getuid() == 0 or os.geteuid() == 0:
         raise SystemExit("could not give up root")
+    # A change of uid clears the parent-death signal bubblewrap set: set it again, so that
+    # this process (and with it, as pid 1, its namespace) dies with bubblewrap.
+    if ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+        raise SystemExit("could not set the parent-death signal")
 
 
 def _limit(which: int, value: int) -> None:

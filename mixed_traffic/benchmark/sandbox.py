@@ -37,6 +37,7 @@ import os
 import resource
 import select
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -339,10 +340,14 @@ class PolicyProcess:
             self.process.wait(timeout=1)
         except subprocess.TimeoutExpired:
             pass
-        try:
-            os.killpg(self.process.pid, 9)  # bwrap and, unsandboxed, whatever the policy started
-        except (ProcessLookupError, PermissionError):
-            pass
+        targets = [(os.killpg, self.process.pid)]  # bwrap and, unsandboxed, whatever the policy started
+        if self.pid is not None and self.pid != self.process.pid and self.process.poll() is None:
+            targets.insert(0, (os.kill, self.pid))  # while bwrap lives, its child's pid is its child's
+        for kill, pid in targets:
+            try:  # the policy process first: pid 1 of its namespace, all of the namespace goes with it
+                kill(pid, 9)
+            except (ProcessLookupError, PermissionError):
+                pass
         if self.process.poll() is None:
             self.process.kill()
         self.process.wait()
@@ -438,7 +443,12 @@ def _cpu_seconds() -> float:
     return used.ru_utime + used.ru_stime
 
 
+def _terminated(signum, frame) -> None:
+    raise SystemExit(1)  # so that the policy process is closed on the way out
+
+
 def _worker_main(conn, submission: Submission, limits: Limits, staged: str, sandboxed: bool) -> None:
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         process = PolicyProcess(staged, limits, sandboxed)
     except PolicyError as error:

@@ -163,6 +163,11 @@ class Escaper(Learner):
         time.sleep(600)
 
 
+class HangingSpawner(Spawner):
+    def act(self, observation, snapshot=None, explore=False):
+        time.sleep(600)
+
+
 class _Evil:
     def __init__(self, marker):
         self.marker = marker
@@ -401,3 +406,19 @@ def test_the_policys_error_reaches_the_terminal_as_one_plain_line(tmp_path, tiny
         run(add(tmp_path, "escaper", "Escaper"), tiny_suite)
     message = str(caught.value)
     assert "RuntimeError: ?[2K" in message and "\x1b" not in message and "\n" not in message
+
+
+def test_a_policy_killed_for_its_deadline_leaves_no_process_behind(tmp_path, tiny_suite):
+    from mixed_traffic.benchmark import Limits, SubmissionError
+
+    token = f"{5000 + os.getpid() % 1000}.375"
+    try:
+        with pytest.raises(SubmissionError, match="stopped responding"):
+            folder = add(tmp_path, "hanging-spawner", "HangingSpawner", {"token": token})
+            run(folder, tiny_suite, limits=Limits(episode_seconds=3))
+        time.sleep(1.0)
+        left = _processes_with(token)
+    finally:
+        for pid in _processes_with(token):
+            os.kill(pid, 9)
+    assert left == []
