@@ -280,13 +280,16 @@ def test_the_hash_is_what_sha256sum_prints_for_the_folder(tmp_path):
     (folder / "a-b").write_bytes(b"\x00\x01")
     sha = files_sha256(folder)
     if shutil.which("sha256sum") and shutil.which("find"):
-        listing = "find . -type f ! -path '*/__pycache__/*' ! -name '*.pyc' -printf '%P\\n' | LC_ALL=C sort"
+        listing = "find . -type f ! -path '*/__pycache__/*' -printf '%P\\n' | LC_ALL=C sort"
         shell = subprocess.run(
             f"{listing} | xargs -d '\\n' sha256sum | sha256sum", shell=True, cwd=folder, capture_output=True, text=True
         )
         assert shell.stdout.split()[0] == sha
     (folder / "sub" / "__pycache__" / "other.pyc").write_bytes(b"another import")
     assert files_sha256(folder) == sha
+    (folder / "sub" / "module.pyc").write_bytes(b"importable without its source")
+    assert files_sha256(folder) != sha
+    (folder / "sub" / "module.pyc").unlink()
     (folder / "sub" / "policy.py").write_text("x = 2\n")
     assert files_sha256(folder) != sha
     (folder / "sub" / "policy.py").write_text("x = 1\n")

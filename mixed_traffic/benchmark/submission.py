@@ -37,7 +37,7 @@ ENTRY_POINT = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9-]{0,63}")  # ASCII only: no look-alike letters, no paths
 NAME_RULE = "1 to 64 ASCII letters, digits or '-', starting with a letter or digit"
 LINK_SCHEMES = ("http", "https")
-HASH_SKIPPED = ("__pycache__",)  # folders Python writes beside imported modules
+HASH_SKIPPED = ("__pycache__",)  # folders Python writes beside imported modules (a module.pyc elsewhere counts)
 
 
 class SubmissionError(ValueError):
@@ -104,8 +104,8 @@ def link_problem(link) -> str | None:
 
 def files_sha256(folder: str | Path) -> str:
     """SHA-256 of a submission's files: of the lines ``"<sha256 of the file>  <path>\\n"``, one per
-    regular file under ``folder`` (relative POSIX paths, sorted; ``__pycache__`` and ``*.pyc`` left
-    out), which is what ``sha256sum`` prints for them. Symbolic links, other special files and
+    regular file under ``folder`` (relative POSIX paths, sorted; ``__pycache__`` folders left out),
+    which is what ``sha256sum`` prints for them. Symbolic links, other special files and
     names with control characters or backslashes raise :class:`SubmissionError`."""
     folder = Path(folder)
     lines = []
@@ -118,7 +118,7 @@ def files_sha256(folder: str | Path) -> str:
                 raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
             if not rel.isprintable() or "\\" in rel:
                 raise SubmissionError(f"{folder}: file name {rel!r} has a control character or a backslash")
-            if path.is_file() and not rel.endswith(".pyc"):
+            if path.is_file():
                 with open(path, "rb") as handle:
                     lines.append(f"{hashlib.file_digest(handle, 'sha256').hexdigest()}  {rel}\n")
     return hashlib.sha256("".join(sorted(lines, key=lambda line: line[66:])).encode()).hexdigest()
