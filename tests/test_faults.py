@@ -442,3 +442,34 @@ def test_workers_of_reproduce_die_when_its_process_is_killed(tmp_path, short):
             options={"epsilon_decay_epochs": 2},
         )
         Run(folder, config, resume=True).close()
+
+
+def test_sigterm_to_reproduce_stops_every_run_at_a_checkpoint_with_one_line(tmp_path):
+    out = tmp_path / "out"
+    argv = [*CLI, "reproduce", "--out", str(out), "--epochs", "3000", "--seeds", "0", "--workers", "2", "--no-progress"]
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    folders = [out / agent / "seed-0" for agent in ("safe-ddqn", "ddqn")]
+    workers = []
+    try:
+        wait_for(
+            lambda: all((f / "epochs.jsonl").is_file() and read_jsonl(f / "epochs.jsonl") for f in folders),
+            180,
+            "both runs",
+        )
+        workers = _children(process.pid)
+        process.send_signal(signal.SIGTERM)  # to the main process alone, as a scheduler would
+        _, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+        for pid in workers:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert process.returncode == 128 + signal.SIGTERM
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "keeps its last checkpoint" in lines[0], err
+    assert not any(_alive(pid) for pid in workers)
+    from mixed_traffic.learner import read_checkpoint
+
+    for folder in folders:  # each run saved what it had done: nothing is played again
+        done = read_checkpoint(folder / "checkpoint.pt")["loop"]["epochs_done"]
+        assert done == len(read_jsonl(folder / "epochs.jsonl")) >= 1
