@@ -37,5 +37,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m mixed_traffic.cli: the commands raise the imported module's errors
+    from mixed_traffic.cli import main as installed_main
+
+    sys.exit(installed_main())
