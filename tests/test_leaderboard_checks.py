@@ -73,8 +73,8 @@ def rescore(data: dict, scenario: str) -> None:
 def test_the_stored_results_check_out(board, capsys):
     status, lines = build(board, capsys)
     assert status == 0 and lines == []
-    page = (board / "README.md").read_text()
-    assert page == (STORED / "README.md").read_text()  # the committed board is what build writes
+    for page in ("README.md", "index.html"):  # the committed board is what build writes
+        assert (board / page).read_text() == (STORED / page).read_text()
 
 
 def dense(data) -> dict:
