@@ -193,7 +193,7 @@ class PolicyProcess:
         processes = limits.processes if sandboxed else 0
         host += ["--memory-mb", str(limits.memory_mb), "--processes", str(processes)]
         host += ["--file-mb", str(limits.file_mb)]
-        self._scratch, self._closed = None, False
+        self._scratch, self._closed, self.pid = None, False, None
         self._cpu_start, self._cpu_checked = 0.0, time.monotonic()
         if sandboxed:
             if os.geteuid() == 0:
