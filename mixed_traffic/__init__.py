@@ -27,18 +27,25 @@ except PackageNotFoundError:  # running from a source tree that was never instal
 GYM_ID = "MixedTraffic-v0"
 
 
-def parallel_env(
-    scenario: str = "paper-two-lane", render_mode: str | None = None, **overrides
-) -> MixedTrafficParallelEnv:
-    """The PettingZoo parallel env: the ego and every MV are agents (see MixedTrafficParallelEnv)."""
-    return MixedTrafficParallelEnv(scenario, render_mode=render_mode, **overrides)
+def parallel_env(scenario: str = "paper-two-lane", render_mode: str | None = None, **kwargs) -> MixedTrafficParallelEnv:
+    """The PettingZoo parallel env: the ego and every MV are agents (see MixedTrafficParallelEnv).
+
+    ``kwargs``: its options (``infos``, ``mv_end``, ``roster``, ``observations``) and
+    overrides of scenario fields.
+    """
+    return MixedTrafficParallelEnv(scenario, render_mode=render_mode, **kwargs)
 
 
-def ego_env(scenario: str = "paper-two-lane", render_mode: str | None = None, **overrides) -> EgoEnv:
-    """The Gymnasium env of the ego alone, its MVs on their RegretDriver (see EgoEnv)."""
-    return EgoEnv(scenario, render_mode=render_mode, **overrides)
+def ego_env(scenario: str = "paper-two-lane", render_mode: str | None = None, **kwargs) -> EgoEnv:
+    """The Gymnasium env of the ego alone, its MVs on their RegretDriver (see EgoEnv).
+
+    ``kwargs``: ``mv_infos`` and overrides of scenario fields.
+    """
+    return EgoEnv(scenario, render_mode=render_mode, **kwargs)
 
 
+# Gymnasium 1.x loads no plugins: the id is registered on import, and
+# gymnasium.make("mixed_traffic:MixedTraffic-v0") imports this package first, in any process.
 if GYM_ID not in gymnasium.registry:
     gymnasium.register(id=GYM_ID, entry_point="mixed_traffic.env.ego:EgoEnv")
 

@@ -94,7 +94,7 @@ class DriveSession:
         scenario = varied_start(self.base, self.mv, rng) if self.vary else self.base
         if self.env is not None:
             self.env.close()
-        self.env = MixedTrafficParallelEnv(scenario, render_mode="rgb_array" if self.window else None)
+        self.env = MixedTrafficParallelEnv(scenario, render_mode="rgb_array" if self.window else None, roster="on_road")
         self.observations, self.infos = self.env.reset(seed=self.seed + self.episode)
         self.target_lane: int | None = None
         self.quiet = 0.0  # [s] since the last decision situation or lane change

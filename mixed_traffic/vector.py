@@ -38,8 +38,10 @@ import gymnasium as gym
 import numpy as np
 
 from mixed_traffic.env.ego import EgoEnv
+from mixed_traffic.env.parallel import check_keywords
 
 MODES = ("sync", "async")
+VECTOR_ENV_ARGUMENTS = ("num_envs", "scenario", "mode", "render_mode", "mv_infos", "autoreset_mode", "context")
 
 
 class _InfoMixin:
@@ -114,25 +116,8 @@ def _widened(array: np.ndarray, value: Any) -> np.ndarray:
     return widened
 
 
-class _WithoutMVInfos(gym.Wrapper):
-    """The ego env without ``info["mvs"]``."""
-
-    def reset(self, **kwargs):
-        observation, info = self.env.reset(**kwargs)
-        return observation, _without_mvs(info)
-
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        return observation, reward, terminated, truncated, _without_mvs(info)
-
-
-def _without_mvs(info: dict) -> dict:
-    return {key: value for key, value in info.items() if key != "mvs"}
-
-
 def _make_ego_env(scenario: str, render_mode: str | None, mv_infos: bool, overrides: dict) -> gym.Env:
-    env = EgoEnv(scenario, render_mode=render_mode, **overrides)
-    return env if mv_infos else _WithoutMVInfos(env)
+    return EgoEnv(scenario, render_mode=render_mode, mv_infos=mv_infos, **overrides)
 
 
 class SyncVectorEnv(_InfoMixin, gym.vector.SyncVectorEnv):
@@ -170,6 +155,7 @@ def vector_env(
     the batching cost. ``render_mode`` and the scenario ``overrides`` go to every sub-env.
     """
     _check(num_envs, mode)
+    check_keywords("vector_env", overrides, VECTOR_ENV_ARGUMENTS)  # here, not in a worker
     make = functools.partial(_make_ego_env, scenario, render_mode, mv_infos, overrides)
     env_fns = [make] * int(num_envs)
     if mode == "sync":
@@ -185,6 +171,7 @@ def sb3_vec_env(
     mode: str = "sync",
     *,
     seed: int | None = None,
+    mv_infos: bool = False,
     **overrides,
 ):
     """stable-baselines3's ``VecEnv`` of ``num_envs`` ego envs (needs ``stable-baselines3``).
@@ -193,7 +180,8 @@ def sb3_vec_env(
     wrapped in SB3's ``Monitor`` (episode returns in ``info["episode"]``). SB3 seeds as
     Gymnasium does: sub-env ``i`` starts from ``seed + i``. This is
     ``stable_baselines3.common.env_util.make_vec_env(EgoEnv, ...)``, so SB3's autoreset
-    (the final observation in ``info["terminal_observation"]``) applies.
+    (the final observation in ``info["terminal_observation"]``) applies. ``mv_infos`` is
+    :class:`EgoEnv`'s (``info["mvs"]``, left out by default).
     """
     _check(num_envs, mode)
     try:
@@ -201,11 +189,11 @@ def sb3_vec_env(
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
     except ImportError as error:
         raise ImportError("sb3_vec_env needs stable-baselines3: pip install stable-baselines3") from error
-    EgoEnv(scenario, **overrides).close()  # a bad scenario or override fails here, not in a worker
+    EgoEnv(scenario, mv_infos=mv_infos, **overrides).close()  # a bad scenario or override fails here
     return make_vec_env(
         EgoEnv,
         n_envs=int(num_envs),
         seed=seed,
-        env_kwargs={"scenario": scenario, **overrides},
+        env_kwargs={"scenario": scenario, "mv_infos": mv_infos, **overrides},
         vec_env_cls=DummyVecEnv if mode == "sync" else SubprocVecEnv,
     )

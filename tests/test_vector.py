@@ -172,7 +172,7 @@ def test_infos_batch_as_gymnasiums_own_add_info_does():
     # where no value changes type across sub-envs, the batch must be Gymnasium's, key for
     # key and dtype for dtype, every MV's info included.
     envs = mixed_traffic.vector_env(3, "dense-highway")
-    sub_envs = [mixed_traffic.ego_env("dense-highway") for _ in range(3)]
+    sub_envs = [mixed_traffic.ego_env("dense-highway", mv_infos=True) for _ in range(3)]
     env_infos = [env.reset(seed=4)[1] for env in sub_envs]  # the same episode thrice
     keys = 0
     for action in actions_for(1, 20)[:, 0]:

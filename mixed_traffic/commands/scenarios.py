@@ -65,7 +65,7 @@ def cmd_render(args) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".png", ".gif"):
         raise CommandError(f"--out must end in .png (the start) or .gif (an episode), got {args.out!r}")
-    env = mixed_traffic.parallel_env(args.scenario, render_mode="rgb_array")
+    env = mixed_traffic.parallel_env(args.scenario, render_mode="rgb_array", infos="full", roster="on_road")
     observations, infos = env.reset(seed=args.seed)
     view = args.view or ("road" if out.suffix.lower() == ".png" else "ego")
     frames = [whole_road(env, infos) if view == "road" else env.render()]

@@ -6,11 +6,21 @@
 | Reward            | ``w_s r_s + w_v r_v + w_c r_c + w_h r_h``; the parts are in ``info["reward_parts"]`` |
 | Starting state    | the scenario's; ``reset(seed=...)`` seeds the episode's random draws                 |
 | Episode end       | terminated on collision, off-road or the road's end; truncated at the time limit     |
-| Arguments         | ``scenario`` (a built-in name or a ``.toml`` path), ``render_mode``, overrides       |
+| Arguments         | ``scenario`` (a built-in name or a ``.toml`` path), ``render_mode``, ``mv_infos``, overrides |
 
-``info`` is the ego's info of :class:`~mixed_traffic.env.parallel.MixedTrafficParallelEnv`:
-``collision``, ``collided_with``, ``off_road``, ``reached_end``, ``speed``, ``progress``,
-``reward_parts``, ``mv_collisions`` and ``mvs`` (each MV's ``decision``, ``e_ck``, ...).
+``info`` is the ego's info of :class:`~mixed_traffic.env.parallel.MixedTrafficParallelEnv`
+with ``infos="full"``: ``collision``, ``collided_with`` (names), ``off_road``,
+``reached_end``, ``speed``, ``progress``, ``x``, ``lane``, ``time``, ``reward_parts`` and
+``mv_collisions`` (pairs of names); Gymnasium's vector envs batch it (``make_vec``, sync and
+async). ``mv_infos=True`` adds ``info["mvs"]``, every MV's info by name (its ``decision``,
+``e_ck``, ``changing_to``: a lane or None, ...), which Gymnasium's own batching cannot take
+(a lane in one sub-env, None in the next): :func:`mixed_traffic.vector_env` can.
+A keyword that is neither an argument nor a scenario field raises ``TypeError``, naming
+what is allowed.
+
+Registered with Gymnasium as ``"MixedTraffic-v0"`` when :mod:`mixed_traffic` is imported;
+``gymnasium.make("mixed_traffic:MixedTraffic-v0")`` imports it first, so it works in a
+process that never did (a worker process of a vector env or of Ray, say).
 
 Version history: v0, first release.
 """
@@ -20,15 +30,32 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv
+from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv, check_keywords
 from mixed_traffic.scenario import Scenario
 
 
 class EgoEnv(gym.Env):
     metadata = MixedTrafficParallelEnv.metadata
 
-    def __init__(self, scenario: str | Scenario = "paper-two-lane", render_mode: str | None = None, **overrides):
-        self.parallel = MixedTrafficParallelEnv(scenario, render_mode=render_mode, **overrides)
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper-two-lane",
+        render_mode: str | None = None,
+        *,
+        mv_infos: bool = False,
+        **overrides,
+    ):
+        check_keywords(type(self).__name__, overrides, ("scenario", "render_mode", "mv_infos"))
+        if not isinstance(mv_infos, bool):
+            raise ValueError(f"mv_infos must be True or False, got {mv_infos!r}")
+        self.parallel = MixedTrafficParallelEnv(
+            scenario,
+            render_mode=render_mode,
+            infos="full" if mv_infos else "ego",
+            roster="on_road",
+            mv_end="own",
+            **overrides,
+        )
         self.render_mode = render_mode
         self.observation_space = self.parallel.observation_space(EGO)
         self.action_space = self.parallel.action_space(EGO)
@@ -63,8 +90,8 @@ class EgoEnv(gym.Env):
         """The traffic as of the last reset or step; see MixedTrafficParallelEnv.snapshot."""
         return self.parallel.snapshot()
 
-    def render(self):
-        return self.parallel.render()
+    def render(self, mode: str | None = None):
+        return self.parallel.render(mode)
 
     def close(self):
         self.parallel.close()

@@ -53,12 +53,28 @@ def observed_lanes(ego_lane: int, n_lanes: int) -> tuple[int, int | None]:
 
 def ego_observation(speed, y: float, nb: Neighbours, road: Road, sensing_range: float, steer: float, throttle: float):
     """The 12 indicators; ``speed``: every vehicle's speed, then the obstacles' (0), as floats."""
-    ego_speed = speed[EGO]
-    right, left = observed_lanes(nb.lane[EGO], road.n_lanes)
+    return np.array(_indicators(speed, y, nb, road, sensing_range, steer, throttle, EGO), dtype=np.float32)
+
+
+def shared_observation(speed, y: float, nb: Neighbours, road: Road, sensing_range: float, steer, throttle, vehicle):
+    """Vehicle ``vehicle``'s 12 indicators as the ego's are made (``sensing_range``: the ego's), then its kind.
+
+    ``Box(-1, 1, (13,), float32)``: indicators 0..11 as in the table above, 12 the agent's
+    kind (0 the ego, 1 an MV), so that one policy can serve both kinds.
+    """
+    values = _indicators(speed, y, nb, road, sensing_range, steer, throttle, vehicle)
+    values.append(0.0 if vehicle == EGO else 1.0)
+    return np.array(values, dtype=np.float32)
+
+
+def _indicators(speed, y, nb, road, sensing_range, steer, throttle, vehicle: int) -> list[float]:
+    """Vehicle ``vehicle``'s indicators as floats, clipped to [-1, 1]."""
+    ego_speed = speed[vehicle]
+    right, left = observed_lanes(nb.lane[vehicle], road.n_lanes)
     obs = [0.0] * EGO_OBS_SIZE
     for offset, who, gaps, sign in (
-        (0, nb.front[EGO], nb.front_gap[EGO], 1.0),
-        (4, nb.rear[EGO], nb.rear_gap[EGO], -1.0),
+        (0, nb.front[vehicle], nb.front_gap[vehicle], 1.0),
+        (4, nb.rear[vehicle], nb.rear_gap[vehicle], -1.0),
     ):
         for slot, lane in ((offset, right), (offset + 2, left)):
             j = -1 if lane is None else who[lane]
@@ -71,7 +87,7 @@ def ego_observation(speed, y: float, nb: Neighbours, road: Road, sensing_range: 
     obs[9] = 2.0 * ego_speed / SPEED_SCALE - 1.0
     obs[10] = steer
     obs[11] = throttle
-    return np.array([-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in obs], dtype=np.float32)
+    return [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in obs]
 
 
 def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray, np.ndarray]:

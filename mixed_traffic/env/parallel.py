@@ -42,6 +42,8 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
 import math
 
 import numpy as np
@@ -57,11 +59,72 @@ from mixed_traffic.env.inflow import InflowQueue, schedule
 from mixed_traffic.env.neighbours import find_neighbours, lane_end_obstacles
 from mixed_traffic.env.reward import reward_parts, total_reward
 from mixed_traffic.env.snapshot import TrafficSnapshot
-from mixed_traffic.scenario import Scenario, load_scenario
+from mixed_traffic.scenario import Scenario, ScenarioError, load_scenario
+from mixed_traffic.scenarios.model import did_you_mean
 from mixed_traffic.world.world import World
 
 EGO = "ego"
 LATERAL_NAMES = {act.LEFT: "left", act.KEEP: "keep", act.RIGHT: "right"}
+
+INFO_MODES = ("numeric", "full", "ego")  # see the module doc, "Infos"
+MV_END_MODES = ("with_ego", "own")  # how the MVs' episode ends when the ego's does
+ROSTER_MODES = ("fixed", "on_road")  # whether vehicles not on the road are agents
+OBSERVATION_MODES = ("native", "shared")  # MVs' driver view, or everyone's on the ego's scale
+SHARED_OBS_SIZE = observe.EGO_OBS_SIZE + 1  # the ego's indicators, then the agent kind (0 ego, 1 MV)
+REWARD_PART_NAMES = ("collision", "speed", "centring", "headway")  # of reward.reward_parts
+NUMERIC_INFO_KEYS = (  # every agent's info with infos="numeric", in this order
+    "on_road",
+    "collision",
+    "off_road",
+    "reached_end",
+    "speed",
+    "x",
+    "progress",
+    "lane",
+    "time",
+    "blocked",
+    "decision",
+    "changing_to",
+    "mv_collisions",
+    *(f"reward_{part}" for part in REWARD_PART_NAMES),
+)
+ENV_ARGUMENTS = ("scenario", "render_mode", "infos", "mv_end", "roster", "observations")
+SCENARIO_FIELDS = tuple(
+    sorted(f.name for f in dataclasses.fields(Scenario) if f.name not in ("source", "template", "overrides"))
+)
+
+
+class UnknownArgumentError(ScenarioError, TypeError):
+    """A keyword argument that is neither an env argument nor a scenario field.
+
+    A ``TypeError``, as Python raises for an unexpected keyword (clients such as TorchRL
+    probe keywords and catch it), and a :class:`ScenarioError`, as an unknown override was.
+    """
+
+
+def check_keywords(owner: str, overrides: dict, own: tuple[str, ...]) -> None:
+    """Raise :class:`UnknownArgumentError` for a keyword that is neither in ``own`` nor a scenario field."""
+    for key in overrides:
+        if key not in SCENARIO_FIELDS:
+            raise UnknownArgumentError(
+                f"unknown keyword argument {key!r}{did_you_mean(key, SCENARIO_FIELDS + own)}; {owner} takes "
+                f"{', '.join(own)} and overrides of the scenario fields {', '.join(SCENARIO_FIELDS)}"
+            )
+
+
+def check_render_mode(render_mode, allowed) -> None:
+    """A render mode that is allowed, with pygame installed for it (the ``render`` extra)."""
+    if render_mode is not None and render_mode not in allowed:
+        raise ValueError(f"render_mode must be one of {allowed} or None, got {render_mode!r}")
+    if render_mode is not None and importlib.util.find_spec("pygame") is None:
+        raise ModuleNotFoundError(
+            f"render_mode={render_mode!r} needs pygame (pygame-ce): pip install 'mixed-traffic[render]'"
+        )
+
+
+def _check_choice(name: str, value, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
 
 
 def _is_int(a) -> bool:
@@ -72,9 +135,25 @@ def _is_int(a) -> bool:
 class MixedTrafficParallelEnv(ParallelEnv):
     metadata = {"name": "mixed_traffic_v0", "render_modes": ["human", "rgb_array"], "render_fps": 5}
 
-    def __init__(self, scenario: str | Scenario = "paper-two-lane", render_mode: str | None = None, **overrides):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper-two-lane",
+        render_mode: str | None = None,
+        *,
+        infos: str = "numeric",
+        mv_end: str = "with_ego",
+        roster: str = "fixed",
+        observations: str = "native",
+        **overrides,
+    ):
+        check_keywords(type(self).__name__, overrides, ENV_ARGUMENTS)
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        _check_choice("infos", infos, INFO_MODES)
+        _check_choice("mv_end", mv_end, MV_END_MODES)
+        _check_choice("roster", roster, ROSTER_MODES)
+        _check_choice("observations", observations, OBSERVATION_MODES)
+        self.infos, self.mv_end, self.roster, self.observations = infos, mv_end, roster, observations
+        self._fixed = roster == "fixed"
         self.template = load_scenario(scenario)  # the file's scenario: a family if it draws values
         if overrides:
             self.template = self.template.with_overrides(**overrides)
@@ -93,12 +172,27 @@ class MixedTrafficParallelEnv(ParallelEnv):
         for mv in s.mvs:
             self.mv_policies[mv.name].params = mv.driver
         self._mv_bounds = observe.mv_observation_bounds(s.road, s.mv_sensing_range)
-        ego_space = spaces.Box(-1.0, 1.0, (observe.EGO_OBS_SIZE,), np.float32)
-        mv_space = spaces.Box(*self._mv_bounds, dtype=np.float32)
+        if observations == "shared":
+            ego_space = mv_space = spaces.Box(-1.0, 1.0, (SHARED_OBS_SIZE,), np.float32)
+        else:
+            ego_space = spaces.Box(-1.0, 1.0, (observe.EGO_OBS_SIZE,), np.float32)
+            mv_space = spaces.Box(*self._mv_bounds, dtype=np.float32)
         self._observation_spaces = {a: ego_space if a == EGO else mv_space for a in self.possible_agents}
+        self._waiting_obs = np.zeros(mv_space.shape, np.float32)  # a vehicle not on the road (in the box)
+        self._waiting_info = dict.fromkeys(NUMERIC_INFO_KEYS, 0.0) | {
+            "on_road": False,
+            "collision": False,
+            "off_road": False,
+            "reached_end": False,
+            "lane": -1,
+            "blocked": False,
+            "decision": act.KEEP,
+            "changing_to": -1,
+            "mv_collisions": 0,
+        }
         self._action_spaces = {a: spaces.Discrete(act.N_ACTIONS) for a in self.possible_agents}
         self._renderer = None
-        self._last = None  # as of the last reset or step: (infos, names, MV observations, time)
+        self._last = None  # as of the last reset or step: (None, names, MV views, time, hits, off-road, lateral)
         self.np_random, _ = seeding.np_random()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -138,7 +232,10 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self._obstacles = lane_end_obstacles(s.road).tolist()  # rows of x, y, length, width
         self._obstacle_speed = [0.0] * len(self._obstacles)  # [m/s] lane ends stand still
         self._inflow = InflowQueue(schedule(s, self.np_random))
-        self.agents = list(self._names)
+        # roster="fixed": every possible agent from reset to the end; those not on the road wait.
+        on_road = set(self._names)
+        self._waiting = [a for a in self.possible_agents if a not in on_road] if self._fixed else []
+        self.agents = list(self.possible_agents) if self._fixed else list(self._names)
         self.decisions = 0
         self._period, self._max_decisions = s.decision_period, s.max_decisions  # read at every step
         self._crashed = [False] * len(starts)
@@ -167,9 +264,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self._best_speed.append(a.best_speed)
             self._crashed.append(False)
             self._set_driver(a.name, a.driver)
-            self.agents.append(a.name)
-            if self._space_seed is not None:
-                self._seed_entrant_space(a.name)
+            if self._fixed:
+                self._waiting.remove(a.name)
+            else:  # it joins the agents now; its action space is seeded as it joins
+                self.agents.append(a.name)
+                if self._space_seed is not None:
+                    self._seed_entrant_space(a.name)
         return len(arrivals)
 
     def _seed_entrant_space(self, name: str) -> None:
@@ -185,8 +285,16 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self._action_spaces[name].seed(int(stream.generate_state(1)[0]))
 
     def with_mv_actions(self, observations: dict, ego: int | None = None) -> dict[str, int]:
-        """An action for every live MV from its policy in ``mv_policies``, plus the ego's."""
-        actions = {name: int(self.mv_policies[name].act(observations[name])) for name in self.agents if name != EGO}
+        """An action for every MV on the road from its policy in ``mv_policies``, plus the ego's.
+
+        The policies read the MVs' driver views: with ``observations="shared"`` they are
+        computed here, whatever ``observations`` holds for the MVs.
+        """
+        if not self.agents:
+            return {} if ego is None else {EGO: ego}
+        names, policies = self._names[1:], self.mv_policies
+        views = self._last[2] if self.observations == "shared" else [observations[name] for name in names]
+        actions = {name: int(policies[name].act(view)) for name, view in zip(names, views, strict=True)}
         if ego is not None:
             actions[EGO] = ego
         return actions
@@ -213,11 +321,17 @@ class MixedTrafficParallelEnv(ParallelEnv):
         off_road += [False] * entered
         lateral += [act.KEEP] * entered
         observations, rewards, infos = self._observe(contacts, hit_by, off_road, ends, lateral)
-        terminations = {EGO: ego_done}
-        truncations = {EGO: out_of_time}
-        for name, crashed in zip(self._names[1:], self._crashed[1:], strict=True):
-            terminations[name] = crashed and over
-            truncations[name] = over and not crashed
+        if self.mv_end == "with_ego":  # everybody's episode ends as the ego's does
+            terminations = dict.fromkeys(self.agents, ego_done)
+            truncations = dict.fromkeys(self.agents, out_of_time)
+        else:
+            terminations = {EGO: ego_done}
+            truncations = {EGO: out_of_time}
+            for name, crashed in zip(self._names[1:], self._crashed[1:], strict=True):
+                terminations[name] = crashed and over
+                truncations[name] = over and not crashed
+            for name in self._waiting:
+                terminations[name], truncations[name] = False, over
         if over:
             self.agents = []
         if self.render_mode == "human":
@@ -225,19 +339,26 @@ class MixedTrafficParallelEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def _check_actions(self, actions: dict[str, int]) -> tuple[list[int], list[int]]:
-        """(lateral, longitudinal) parts of every vehicle's action, after checking them."""
+        """(lateral, longitudinal) parts of every vehicle's action, after checking them.
+
+        With ``roster="fixed"``, an action for a vehicle not on the road is ignored, and may be left out.
+        """
         names = self._names
-        given = [actions.get(name) for name in names] if len(actions) == len(names) else None
+        n = len(actions)
+        if n == len(names) or (self._fixed and n == len(names) + len(self._waiting)):
+            given = [actions.get(name) for name in names]
+        else:
+            given = None
         if given is None or None in given:  # an action missing, or one for an agent not on the road
-            missing = [a for a in self.agents if a not in actions]
+            missing = [a for a in names if a not in actions]
             if missing:
                 raise ValueError(
                     f"no action for {missing}; every live agent needs one "
                     "(env.with_mv_actions(observations, ego=a) fills the MVs' from their policies)"
                 )
-            unknown = sorted(actions.keys() - names)
+            unknown = sorted(actions.keys() - (self.agents if self._fixed else names))
             if unknown:
-                raise ValueError(f"actions for unknown agents {unknown}; the agents on the road are {names}")
+                raise ValueError(f"actions for unknown agents {unknown}; the agents are {self.agents}")
             given = [actions[name] for name in names]  # every agent's, one of them None
         indices = []
         for name, a in zip(names, given, strict=True):
@@ -279,15 +400,26 @@ class MixedTrafficParallelEnv(ParallelEnv):
         if contacts:
             self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by, strict=True)]
 
-        steer, throttle = self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
-        observations = {
-            EGO: observe.ego_observation(seen_speed, k.y[0], nb, road, s.ego_sensing_range, steer, throttle)
-        }
         mv_obs = observe.mv_observations(
             seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds
         )
-        # one row per MV by construction; strict=True would cost 0.6 us (a numpy array ends by raising)
-        observations.update(zip(names[1:], mv_obs, strict=False))
+        if self.observations == "shared":  # everyone's affordance indicators on the ego's scale, and its kind
+            steers, throttles, max_steer = self.world.steer, self.world.throttle, s.vehicle.max_steer
+            observations = {
+                name: observe.shared_observation(
+                    seen_speed, k.y[i], nb, road, s.ego_sensing_range, steers[i] / max_steer, throttles[i], i
+                )
+                for i, name in enumerate(names)
+            }
+        else:
+            steer, throttle = self.world.steer[0] / s.vehicle.max_steer, self.world.throttle[0]
+            observations = {
+                EGO: observe.ego_observation(seen_speed, k.y[0], nb, road, s.ego_sensing_range, steer, throttle)
+            }
+            # one row per MV by construction; strict=True would cost 0.6 us (a numpy array ends by raising)
+            observations.update(zip(names[1:], mv_obs, strict=False))
+        for name in self._waiting:  # roster="fixed": a vehicle not on the road sees zeros
+            observations[name] = self._waiting_obs.copy()
 
         # The ego's reward, from its lane's leader.
         speed, lanes = k.speed, nb.lane
@@ -301,11 +433,20 @@ class MixedTrafficParallelEnv(ParallelEnv):
         lane_offset = ego_y - road.lane_center(lane)
         collision = ends["collision"]
         parts = reward_parts(collision or ends["off_road"], speed[0], lane_offset, front_gap, rel_speed, s.reward)
-        rewards = dict.fromkeys(names, 0.0)
+        rewards = dict.fromkeys(self.agents if self._fixed else names, 0.0)
         rewards[EGO] = total_reward(parts, s.reward)
+        mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
+        time = self.decisions * self._period
+        self._last = (None, tuple(names), mv_obs, time, hit_by, off_road, lateral)  # render() and snapshot() read it
+        self._snapshot = None  # built when asked for
+        if self.infos == "numeric":
+            infos = self._numeric_infos(k, lanes, hit_by, off_road, ends, lateral, mv_obs, parts, mv_collisions, time)
+            return observations, rewards, infos
 
         mv_infos = {}
         sensing_range = s.mv_sensing_range
+        if self.infos == "ego":
+            names = names[:1]  # the MVs' infos are left out
         decisions = [LATERAL_NAMES[k] for k in lateral]
         policies = self.mv_policies
         rows = mv_obs.tolist()  # plain floats: cheaper to read one by one than numpy rows
@@ -322,8 +463,6 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 "speed": speed[i],
                 "lane": lanes[i],
             }
-        mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
-        time = self.decisions * self._period
         infos = {
             EGO: {
                 "collision": collision,
@@ -337,20 +476,69 @@ class MixedTrafficParallelEnv(ParallelEnv):
                 "time": time,
                 "reward_parts": parts,
                 "mv_collisions": mv_collisions,
-                "mvs": mv_infos,
             }
         }
-        infos.update(mv_infos)
-        self._last = (infos, tuple(names), mv_obs, time)  # what render() and snapshot() read, as of now
-        self._snapshot = None  # built when asked for
+        if self.infos == "full":
+            infos[EGO]["mvs"] = mv_infos
+            infos.update(mv_infos)
+        else:  # "ego": the MVs' infos are empty
+            infos.update((name, {}) for name in self._names[1:])
+        for name in self._waiting:
+            infos[name] = {"on_road": False}
         return observations, rewards, infos
+
+    def _numeric_infos(self, k, lanes, hit_by, off_road, ends, lateral, mv_obs, parts, mv_collisions, time):
+        """Every agent's info as numbers and booleans, the keys of ``NUMERIC_INFO_KEYS`` (see the module doc)."""
+        s, names = self.scenario, self._names
+        length, sensing_range, policies = s.road.length, s.mv_sensing_range, self.mv_policies
+        xs, speeds = k.x, k.speed
+        n_pairs = len(mv_collisions)
+        rewards = [parts[part] for part in REWARD_PART_NAMES]
+        zeros = [0.0] * len(REWARD_PART_NAMES)
+        rows = mv_obs.tolist()
+        infos = {}
+        for i, name in enumerate(names):
+            x = float(xs[i])
+            if i == 0:
+                blocked, changing_to = False, -1
+            else:
+                blocked = is_blocked(rows[i - 1], sensing_range)
+                target = getattr(policies[name], "target_lane", None)
+                changing_to = -1 if target is None else int(target)
+            infos[name] = dict(
+                zip(
+                    NUMERIC_INFO_KEYS,
+                    (
+                        True,
+                        bool(hit_by[i]),
+                        bool(off_road[i]),
+                        x >= length,
+                        float(speeds[i]),
+                        x,
+                        x / length,
+                        int(lanes[i]),
+                        time,
+                        blocked,
+                        int(lateral[i]),
+                        changing_to,
+                        n_pairs,
+                        *(rewards if i == 0 else zeros),
+                    ),
+                    strict=True,
+                )
+            )
+        if self._waiting:
+            waiting = self._waiting_info | {"time": time, "mv_collisions": n_pairs}
+            for name in self._waiting:
+                infos[name] = dict(waiting)
+        return infos
 
     def snapshot(self) -> TrafficSnapshot:
         """The traffic as of the last reset or step (positions, speeds, the MVs' views)."""
         if self._last is None:
             raise RuntimeError("call reset() before snapshot()")
         if self._snapshot is None:
-            _, names, mv_obs, time = self._last
+            _, names, mv_obs, time, *_ = self._last
             state = self.world.state()
             self._snapshot = TrafficSnapshot(
                 names,
@@ -368,7 +556,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
     # --- rendering ---------------------------------------------------------------------
 
-    def render(self):
+    def render(self, mode: str | None = None):
+        """A frame in ``render_mode`` (set at construction); ``mode``, which some wrappers pass, must be it or None."""
+        if mode is not None and mode != self.render_mode:
+            raise ValueError(
+                f"render_mode is set at construction (here {self.render_mode!r}); render() got mode={mode!r}"
+            )
         if self.render_mode is None:
             return None
         if self._last is None:
@@ -377,7 +570,28 @@ class MixedTrafficParallelEnv(ParallelEnv):
             from mixed_traffic.env.render import Renderer
 
             self._renderer = Renderer(self.scenario, self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(self.world, self._last[0], self._names)
+        return self._renderer.draw(self.world, self._frame_infos(), self._names)
+
+    def _frame_infos(self) -> dict[str, dict]:
+        """What the renderer reads of each vehicle, whatever ``infos`` the env gives."""
+        _, names, mv_obs, time, hit_by, off_road, lateral = self._last
+        sensing_range = self.scenario.mv_sensing_range
+        frame = {
+            EGO: {
+                "collision": bool(hit_by[0]),
+                "off_road": off_road[0],
+                "time": time,
+                "speed": float(self.world.kinematics().speed[0]),
+            }
+        }
+        for i, (name, view) in enumerate(zip(names[1:], mv_obs.tolist(), strict=True), start=1):
+            frame[name] = {
+                "collision": bool(hit_by[i]),
+                "off_road": off_road[i],
+                "blocked": is_blocked(view, sensing_range),
+                "decision": LATERAL_NAMES[lateral[i]],
+            }
+        return frame
 
     def close(self):
         if self._last is not None:

@@ -47,7 +47,7 @@ def test_initial_observation_reads_the_paper_start():
 
 
 def test_info_tells_what_happened():
-    env = mixed_traffic.ego_env()
+    env = mixed_traffic.ego_env(mv_infos=True)
     env.reset(seed=0)
     _, reward, _, _, info = env.step(4)
     for key in ("collision", "collided_with", "off_road", "reached_end", "speed", "progress", "reward_parts", "mvs"):
@@ -101,3 +101,10 @@ def test_stable_baselines3_dqn_trains_on_ego_env():
     action, _ = model.predict(observation, deterministic=True)
     assert env.action_space.contains(int(action))
     assert model.num_timesteps >= 3000
+
+
+def test_the_mvs_infos_are_left_out_unless_asked_for():
+    env = mixed_traffic.ego_env()
+    env.reset(seed=0)
+    info = env.step(4)[-1]
+    assert "mvs" not in info and {"collision", "collided_with", "reward_parts", "mv_collisions"} <= info.keys()

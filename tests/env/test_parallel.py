@@ -36,7 +36,7 @@ def test_pettingzoo_parallel_seed_on_every_scenario(name):
 
 def test_entering_vehicles_sample_the_same_actions_after_one_seed():
     """PettingZoo's seed test seeds only the agents present at reset; entrants are seeded as they enter."""
-    envs = [mixed_traffic.parallel_env("dense-highway") for _ in range(2)]
+    envs = [mixed_traffic.parallel_env("dense-highway", roster="on_road") for _ in range(2)]
     for env in envs:
         env.reset(seed=3)
     at_reset, entrants = set(envs[0].agents), set()
@@ -98,12 +98,13 @@ def test_drive_only_the_ego_with_the_mv_policies():
         observations, rewards, terminations, truncations, infos = env.step(env.with_mv_actions(observations, ego=4))
         steps += 1
     assert terminations["ego"] and infos["ego"]["reached_end"]
-    assert truncations["green"] and truncations["red"]
+    assert terminations["green"] and terminations["red"]  # mv_end="with_ego": as the ego's
+    assert not any(truncations.values())
     assert steps < env.scenario.max_decisions
 
 
 def test_blocked_green_mv_changes_lanes_in_the_paper_scenario():
-    env = mixed_traffic.parallel_env()
+    env = mixed_traffic.parallel_env(infos="full")
     observations, infos = env.reset(seed=0)
     assert infos["green"]["blocked"] and not infos["red"]["blocked"]
     decisions = []
@@ -117,7 +118,7 @@ def test_blocked_green_mv_changes_lanes_in_the_paper_scenario():
 
 
 def test_rear_end_collision_terminates_and_names_the_other_vehicle(write_scenario):
-    env = mixed_traffic.parallel_env(write_scenario(REAR_END))
+    env = mixed_traffic.parallel_env(write_scenario(REAR_END), infos="full")
     observations, _ = env.reset(seed=0)
     while env.agents:
         observations, rewards, terminations, truncations, infos = env.step(env.with_mv_actions(observations, ego=5))
@@ -149,7 +150,7 @@ def test_time_limit_truncates():
 def test_bad_input_gets_clear_errors():
     with pytest.raises(ScenarioError, match="unknown scenario 'paper-two-lanes'.*did you mean 'paper-two-lane'"):
         mixed_traffic.parallel_env("paper-two-lanes")
-    with pytest.raises(ScenarioError, match="unknown override 'time_limt'.*did you mean 'time_limit'"):
+    with pytest.raises(ScenarioError, match="unknown keyword argument 'time_limt'.*did you mean 'time_limit'"):
         mixed_traffic.parallel_env(time_limt=3)
     with pytest.raises(ScenarioError, match="time_limit must be > 0"):
         mixed_traffic.parallel_env(time_limit=-1.0)
