@@ -5,24 +5,78 @@
 | Action space      | ``Discrete(9)`` for everyone (see :mod:`mixed_traffic.actions`)               |
 | Ego observation   | ``Box(-1, 1, (12,), float32)``: the paper's affordance indicators              |
 | MV observation    | ``Box(low, high, (16,), float32)``: the driver's view in m and m/s (``MVObs``) |
-| Ego reward        | the paper's, from named parts (``info["ego"]["reward_parts"]``)                |
+| Ego reward        | the paper's, from named parts (``info["ego"]["reward_*"]``, or ``reward_parts``) |
 | MV reward         | 0: MVs are modelled humans; wrap the env to give them one                      |
-| Arguments         | ``scenario`` (name or path), ``render_mode``, overrides of scenario fields     |
+| Arguments         | ``scenario`` (name or path), ``render_mode``, ``infos``, ``mv_end``, ``roster``, |
+|                   | ``observations`` (below), and overrides of scenario fields                   |
 
 Each step: every agent's action becomes a command ``(v_y, a_x)``, the low-level PID
 controllers turn it into steering and throttle, and the world steps
 ``decision_steps`` times (2 by default, at ``dt = 0.1`` s). Then observations,
 rewards and infos are read from the world's state and the contacts it recorded.
 
-The episode ends for everybody when the ego's ends: *terminated* on an ego collision
-(with a vehicle: ``collision``; with the road edge: ``off_road``) or when the ego
-reaches the road's end; *truncated* at the time limit. MVs are truncated then, or
-terminated if they crashed themselves. Vehicles of a scenario's inflow are in
-``possible_agents`` from the start and join ``agents`` when they enter, never at the step
-that ends the episode; one that has not entered by then is in no dict of that step
-(PettingZoo's ``parallel_api_test`` warns that not every possible agent was terminated or
-truncated). After a seeded reset, an entering vehicle's action space is seeded as it enters,
-from the seed and its index in ``possible_agents``, so seeded sampling replays for it too.
+**Episode end** (``mv_end``). The ego's episode is *terminated* on an ego collision (with
+a vehicle: ``collision``; with the road edge: ``off_road``) or when it reaches the road's
+end, and *truncated* at the time limit. It is everybody's episode: with
+``mv_end="with_ego"`` (the default) every agent ends in the same way at the same step, all
+terminated or all truncated, so that multi-agent trainers see the whole episode end
+(RLlib's ``terminateds["__all__"]``, SuperSuit's vector envs, TorchRL's ``done``). An MV's
+own crash stays in its info. ``mv_end="own"``: at that step an MV that crashed is
+terminated, the others truncated (and the ego as above).
+
+**Vehicles not on the road** (``roster``). Vehicles of a scenario's inflow, and MVs of a
+drawn count that this episode did not draw, have agent slots in ``possible_agents`` from
+the start. With ``roster="fixed"`` (the default) every possible agent is in ``agents``
+from ``reset()`` to the episode's end, as RLlib (spaces from the agents at reset),
+SuperSuit (no agent may come or go) and TorchRL's masks need: one that is not on the road
+observes zeros (inside its space; with ``observations="shared"`` its kind, 1), gets
+reward 0 and ``info["on_road"] = False``, and its action is ignored (and may be left out).
+With ``roster="on_road"`` a vehicle joins
+``agents`` when it enters, never at the step that ends the episode, and one that has not
+entered by then is in no dict of that step; after a seeded reset an entering vehicle's
+action space is seeded as it enters, from the seed and its index in ``possible_agents``,
+so seeded sampling replays for it too.
+
+**Infos** (``infos``). ``"numeric"`` (the default): every agent's info has the same keys,
+``NUMERIC_INFO_KEYS``, each a bool, an int or a finite float, so that clients can batch
+them (TorchRL, Tianshou, Gymnasium's vector envs):
+
+| key            | meaning                                                                   |
+|----------------|---------------------------------------------------------------------------|
+| on_road        | the vehicle is on the road (False: not entered yet, every value 0)       |
+| collision      | it touched another vehicle during this step                               |
+| off_road       | it touched the road edge during this step                                 |
+| reached_end    | its x is at or beyond the road's end                                      |
+| speed, x       | [m/s], [m] its speed and the x of its centre                              |
+| progress       | x / road length                                                           |
+| lane           | the lane its centre is in (-1: not on the road)                           |
+| time           | [s] since reset                                                           |
+| blocked        | an MV with a slower leader in range: it has a lane change to decide       |
+| decision       | the lateral part of its action: 0 right, 1 keep, 2 left                   |
+| changing_to    | the lane an MV's own RegretDriver is changing to, -1 for none             |
+| mv_collisions  | MV-MV pairs in contact during this step (the same for every agent)        |
+| reward_*       | the ego's reward parts (collision, speed, centring, headway); 0 for MVs   |
+
+``"full"``: the ego's info holds ``collided_with`` (names), ``reward_parts``,
+``mv_collisions`` (pairs of names) and ``mvs``, every MV's info by name, which holds
+``collided_with``, ``blocked``, ``e_ck`` (the regret model's net advantage of each side
+lane, which may be infinite), ``decision`` (``"left"``, ``"keep"``,
+``"right"``) and ``changing_to`` (a lane or None); each MV's info is that same dict.
+``"ego"``: the ego's info as with ``"full"`` without ``mvs``, the MVs' infos empty
+(what :class:`~mixed_traffic.env.ego.EgoEnv` uses, and the cheapest).
+
+**Observations** (``observations``). ``"native"`` (the default): the ego's 12 affordance
+indicators and each MV's 16-value driver view in metres, as in the table above.
+``"shared"``: every agent observes ``Box(-1, 1, (13,), float32)``, its own 12 indicators
+made as the ego's are (the ego's sensing range, the same scales), then its kind, 0 for
+the ego and 1 for an MV, so that one policy can drive both kinds (docs/env.md has the
+recipes). The MVs' own policies (``with_mv_actions``) still read their driver views.
+
+A keyword that is neither an argument nor a scenario field raises ``TypeError`` naming
+what is allowed (clients such as TorchRL probe keywords and catch it). A render mode
+needs pygame (the ``render`` extra): without it the env refuses the mode at
+construction. ``render()`` takes an optional ``mode``, as some wrappers pass it: None or
+the env's ``render_mode``.
 
 To drive only the ego, fill the MVs' actions from their policies (``RegretDriver``
 by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
@@ -179,6 +233,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
             mv_space = spaces.Box(*self._mv_bounds, dtype=np.float32)
         self._observation_spaces = {a: ego_space if a == EGO else mv_space for a in self.possible_agents}
         self._waiting_obs = np.zeros(mv_space.shape, np.float32)  # a vehicle not on the road (in the box)
+        if observations == "shared":
+            self._waiting_obs[-1] = 1.0  # its kind: an MV
         self._waiting_info = dict.fromkeys(NUMERIC_INFO_KEYS, 0.0) | {
             "on_road": False,
             "collision": False,
