@@ -24,7 +24,7 @@ from mixed_traffic.benchmark.scoring import RANKING_RULE, rank_key
 from mixed_traffic.benchmark.submission import SubmissionError, link_problem, load_submission
 from mixed_traffic.fileio import atomic_write
 
-PROVENANCE_KEYS = ("commit", "package_version")  # differ between checkouts, not between evaluations
+PROVENANCE_KEYS = ("commit", "package_version", "environment")  # differ between checkouts and machines, not evaluations
 COLUMNS = (  # (key in overall, heading, format)
     ("collision_ratio", "Collision ratio", "pct"),
     ("off_road_ratio", "Off-road", "pct"),

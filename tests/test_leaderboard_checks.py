@@ -244,6 +244,7 @@ def test_verify_checks_every_file_that_claims_a_name(board, capsys):
     status = main(["leaderboard", "verify", "cruise", "--root", str(board), "--no-progress", "--workers", "1"])
     err = capsys.readouterr().err.splitlines()
     assert status == 2 and "Traceback" not in "\n".join(err)
+    err = [line for line in err if line.startswith("mixed-traffic: error: ")]  # warnings (the lock) aside
     assert [line.split(": ")[2] for line in err] == ["cruise.json", "impostor.json"]  # each refused at once
     assert "figures disagree" in err[0] and "which go in cruise.json" in err[1]
 

@@ -357,6 +357,11 @@ def results_problem(data) -> str | None:
         _need(data["track"] in ("deployment", "training"), "track", "deployment or training", data["track"])
         for key in ("package_version", "commit"):
             _need(_is_str(data[key]), key, "a string", data[key])
+        if "environment" in data:  # what it ran with (mixed_traffic.provenance); older results lack it
+            environment = data["environment"]
+            _need(isinstance(environment, dict), "environment", "an object", environment)
+            lock = environment.get("lock_sha256")
+            _need(lock is None or _is_sha256(lock), "environment.lock_sha256", "64 hex digits or null", lock)
         if "sandboxed" in data:  # only runs with --unsandboxed say so
             _need(data["sandboxed"] is False, "sandboxed", "false where present", data["sandboxed"])
         _submission(data["submission"])

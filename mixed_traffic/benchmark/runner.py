@@ -18,6 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import mixed_traffic
+from mixed_traffic import provenance
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
 from mixed_traffic.benchmark.scoring import score_overall, score_scenario
 from mixed_traffic.benchmark.stats import wilson
@@ -113,6 +114,7 @@ def evaluate(
         "narrowed": None if full else {"scenarios": scenarios or None, "episodes": episodes},
         "package_version": mixed_traffic.__version__,
         "commit": commit,
+        "environment": provenance.environment(),  # versions, CPU, torch settings, the lock's hash
         "submission": submission.describe(),
         **({} if sandboxed else {"sandboxed": False}),
         **body,

@@ -39,8 +39,11 @@ def cmd_verify(args) -> int:
         raise CommandError(str(error)) from None
     if not paths:
         raise CommandError(f"no {args.track + ' ' if args.track else ''}results to verify in {args.root}/results")
+    for line in _lock_lines():
+        print(line, file=sys.stderr if line.startswith("mixed-traffic: warning") else sys.stdout)
     failed = 0
     for path in paths:
+        _warn_about_lock(path)
         bar = tqdm(desc=path.stem, unit="episode", dynamic_ncols=True, disable=args.no_progress, file=sys.stderr)
 
         def progress(done, total, bar=bar):
@@ -57,6 +60,37 @@ def cmd_verify(args) -> int:
         else:
             print(f"{path.name}: reproduced exactly")
     return 2 if failed else 0
+
+
+def _lock_lines() -> list[str]:
+    """Which lock verify runs under, and a warning where the installed versions differ from it."""
+    from mixed_traffic import provenance
+
+    lock = provenance.lock_sha256()
+    if lock is None:
+        return ["mixed-traffic: warning: no lock (requirements/lock.txt) in this install: versions unchecked"]
+    lines = [f"verifying under the lock requirements/lock.txt (sha256 {lock[:12]})"]
+    differences = provenance.lock_differences()
+    if differences:
+        named = ", ".join(f"{n} {d['installed']} (lock: {d['locked']})" for n, d in differences.items())
+        lines.append(f"mixed-traffic: warning: installed versions differ from the lock: {named}; results may differ")
+    return lines
+
+
+def _warn_about_lock(path: Path) -> None:
+    """Warn where a results file was made under another lock than the one installed."""
+    import json
+
+    from mixed_traffic import provenance
+
+    try:
+        recorded = json.loads(path.read_text(encoding="utf-8")).get("environment", {}).get("lock_sha256")
+    except (OSError, ValueError, AttributeError):
+        return  # verify_one says what is wrong with the file
+    if recorded is None:
+        print(f"mixed-traffic: warning: {path.name} records no lock (made before results recorded it)", file=sys.stderr)
+    elif recorded != provenance.lock_sha256():
+        print(f"mixed-traffic: warning: {path.name} was made under another lock (sha256 {recorded[:12]})", file=sys.stderr)
 
 
 def cmd_hash(args) -> int:
