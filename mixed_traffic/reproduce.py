@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from mixed_traffic.benchmark.jobs import run_jobs
-from mixed_traffic.training import read_jsonl, train, write_json
+from mixed_traffic.training import read_jsonl, signals_handled_by, train, write_json
 
 AGENTS = ("safe-ddqn", "ddqn")
 PAPER_TABLE_IV = {"safe-ddqn": {"collisions": 0, "ratio": 0.0}, "ddqn": {"collisions": 129, "ratio": 0.086}}
@@ -159,14 +159,8 @@ def _forwarding_stops(local: bool):
                 os.kill(worker.pid, signal.SIGTERM)
         raise Stopped(signum)
 
-    before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
-    for signum in before:
-        signal.signal(signum, stop)
-    try:
+    with signals_handled_by(stop):
         yield
-    finally:
-        for signum, handler in before.items():
-            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
 class _ProgressBar:

@@ -508,21 +508,14 @@ class Run:
         if threading.current_thread() is not threading.main_thread():
             yield
             return
-        caught = (signal.SIGINT, signal.SIGTERM)
 
         def stop(signum, frame):
             if signum == signal.SIGINT and self._stop == signal.SIGINT:
                 raise KeyboardInterrupt  # asked twice: at once, as after a kill (resume is exact)
             self._stop = self._stop or signum
 
-        before = {signum: signal.getsignal(signum) for signum in caught}
-        for signum in caught:
-            signal.signal(signum, stop)
-        try:
+        with signals_handled_by(stop):
             yield
-        finally:
-            for signum, handler in before.items():
-                signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
     def _one_round(self, bar) -> None:
         """num_envs epochs (fewer in the last round): one on the env, or one per sub-env."""
@@ -623,6 +616,19 @@ def _differences(before, now, prefix: str = "") -> list[str]:
     for key in sorted(set(before) | set(now), key=str):
         changed += _differences(before.get(key), now.get(key), f"{prefix}.{key}" if prefix else str(key))
     return changed
+
+
+@contextmanager
+def signals_handled_by(handler, signums=(signal.SIGINT, signal.SIGTERM)):
+    """Run the block with ``handler`` for ``signums``, then give them back their handlers."""
+    before = {signum: signal.getsignal(signum) for signum in signums}
+    for signum in signums:
+        signal.signal(signum, handler)
+    try:
+        yield
+    finally:
+        for signum, previous in before.items():
+            signal.signal(signum, previous if previous is not None else signal.SIG_DFL)
 
 
 def write_json(path: Path, data) -> None:

@@ -21,7 +21,9 @@ def test_the_lock_pins_every_dependency_inside_the_declared_ranges():
     for requirement in declared:
         name = provenance._normalise(requirement.name)
         assert name in pins, f"{requirement.name} is not in requirements/lock.txt"
-        assert requirement.specifier.contains(pins[name], prereleases=True), f"lock {name}=={pins[name]} not in {requirement}"
+        assert requirement.specifier.contains(pins[name], prereleases=True), (
+            f"lock {name}=={pins[name]} not in {requirement}"
+        )
 
 
 def test_the_lock_hash_covers_its_pins_and_not_its_comments(monkeypatch):
@@ -31,7 +33,9 @@ def test_the_lock_hash_covers_its_pins_and_not_its_comments(monkeypatch):
     try:
         first = provenance.lock_sha256()
         assert first == hashlib.sha256(b"numpy==2.0.0\ntorch==2.13.0\n").hexdigest()
-        monkeypatch.setattr(provenance, "lock_text", lambda: "# another header\n" + text.replace("    # via something\n", ""))
+        monkeypatch.setattr(
+            provenance, "lock_text", lambda: "# another header\n" + text.replace("    # via something\n", "")
+        )
         provenance.lock_pins.cache_clear()
         assert provenance.lock_sha256() == first
         monkeypatch.setattr(provenance, "lock_text", lambda: text.replace("2.0.0", "2.0.1"))
@@ -76,7 +80,9 @@ def _fingerprint(before: str, **env) -> tuple[str, str]:
 
     environ = {k: v for k, v in os.environ.items() if k not in ("MKL_CBWR", "MKL_ENABLE_INSTRUCTIONS")} | env
     code = FINGERPRINT.format(before=before)
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environ, timeout=120, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=environ, timeout=120, check=True
+    )
     cbwr, digest = done.stdout.split()
     return cbwr, digest
 

@@ -90,7 +90,9 @@ def _warn_about_lock(path: Path) -> None:
     if recorded is None:
         print(f"mixed-traffic: warning: {path.name} records no lock (made before results recorded it)", file=sys.stderr)
     elif recorded != provenance.lock_sha256():
-        print(f"mixed-traffic: warning: {path.name} was made under another lock (sha256 {recorded[:12]})", file=sys.stderr)
+        print(
+            f"mixed-traffic: warning: {path.name} was made under another lock (sha256 {recorded[:12]})", file=sys.stderr
+        )
 
 
 def cmd_hash(args) -> int:
