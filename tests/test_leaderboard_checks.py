@@ -111,8 +111,8 @@ def test_episodes_dropped_from_the_end_break_the_stopping_rule(board, capsys):
             del column[200:]
         rescore(data, "dense-highway")
 
-    edit(board, "safe-ddqn.json", drop_collisions)
-    assert_refused(board, capsys, "safe-ddqn.json", "dense-highway played 200 seeds", "stopping rule")
+    edit(board, "ddqn.json", drop_collisions)  # a submission whose dense-highway played more than 200 seeds
+    assert_refused(board, capsys, "ddqn.json", "dense-highway played 200 seeds", "stopping rule")
 
 
 def test_episodes_dropped_from_the_middle_or_other_seeds_are_refused(board, capsys):
