@@ -47,7 +47,7 @@ def test_500_steps_of_a_random_ego_stay_finite_and_in_their_spaces(name):
 
 
 def first_decisions(name, **overrides):
-    env = mixed_traffic.parallel_env(name, **overrides)
+    env = mixed_traffic.parallel_env(name, infos="full", **overrides)  # the decisions as words
     observations, _ = env.reset(seed=0)
     _, _, _, _, infos = env.step(env.with_mv_actions(observations, ego=KEEP_LANE))
     return infos
@@ -117,7 +117,7 @@ def test_stop_and_go_sends_a_jam_wave_back_through_the_queue():
 
 
 def test_the_dense_highway_lets_traffic_in_during_the_episode():
-    env = mixed_traffic.parallel_env("dense-highway", terminate_on=[])
+    env = mixed_traffic.parallel_env("dense-highway", terminate_on=[], roster="on_road")  # who is on the road
     assert len(env.possible_agents) == 1 + 24 + 24
     observations, _ = env.reset(seed=0)
     assert len(env.agents) == 25

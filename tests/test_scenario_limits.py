@@ -192,7 +192,7 @@ COUNTED = BASE.replace(
 
 
 def test_a_drawn_count_gives_every_possible_agent_and_a_number_of_mvs_per_episode(write_scenario):
-    env = mixed_traffic.parallel_env(write_scenario(COUNTED))
+    env = mixed_traffic.parallel_env(write_scenario(COUNTED), roster="on_road")  # the MVs on the road
     assert env.possible_agents == ["ego", "car_0", "car_1", "car_2", "car_3"]
     seen = set()
     for seed in range(30):

@@ -22,7 +22,7 @@ def run_episodes(scenario: str, episodes: int, seed: int, policy: str):
     """Play ``episodes`` episodes of the ego env with a simple policy; yield one record each."""
     from mixed_traffic.learner import make_learner
 
-    env = mixed_traffic.ego_env(scenario)
+    env = mixed_traffic.ego_env(scenario, mv_infos=True)  # every MV's decision is printed
     ego = make_learner(policy, env.scenario, seed=seed)
     for episode in range(episodes):
         obs, info = env.reset(seed=seed + episode)

@@ -159,7 +159,9 @@ best_speed = 5.56
 """
     decisions = {}
     for label, driver in [("default", ""), ("fitted", f'driver = "{tmp_path / "fitted.toml"}"')]:
-        env = mixed_traffic.parallel_env(write_scenario(scenario.format(driver=driver), f"scenario-{label}.toml"))
+        env = mixed_traffic.parallel_env(
+            write_scenario(scenario.format(driver=driver), f"scenario-{label}.toml"), infos="full"
+        )
         assert (env.scenario.mvs[0].driver == result.params) == (label == "fitted")
         observations, _ = env.reset(seed=0)
         _, _, _, _, infos = env.step(env.with_mv_actions(observations, ego=4))
