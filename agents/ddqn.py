@@ -1,4 +1,4 @@
-"""Double DQN (SPEC §4, paper Alg. 1): ConvRL, and SafeRL behind the safety supervisor.
+"""Double DQN (the paper, Sec. IV-C and Alg. 1): ConvRL, and SafeRL behind the safety supervisor.
 
 Read top to bottom: the hyperparameters, the replay buffer, the Q-network, the target
 (``y = r + gamma * Q_target(s', argmax_a Q(s', a))``, ``y = r`` at termination), then the
@@ -176,7 +176,7 @@ def double_dqn_targets(
 
 
 class DDQN(Learner):
-    """ConvRL: Double DQN with epsilon-greedy exploration (SPEC §4)."""
+    """ConvRL: Double DQN with epsilon-greedy exploration (the paper, Sec. IV-C)."""
 
     name = "ddqn"
     many_envs = True  # nothing kept per episode: epsilon follows the latest epoch begun
@@ -267,7 +267,7 @@ class DDQN(Learner):
 
 
 class SafeDDQN(DDQN):
-    """SafeRL: DDQN behind the safety supervisor (SPEC §3, Alg. 1 lines 6-17).
+    """SafeRL: DDQN behind the safety supervisor (the paper, Sec. IV-B; Alg. 1 lines 6-17).
 
     ``supervisor`` options (``t_pred``, ``d_s``, ...) override the scenario's.
 

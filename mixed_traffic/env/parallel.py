@@ -248,7 +248,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         }
         self._action_spaces = {a: spaces.Discrete(act.N_ACTIONS) for a in self.possible_agents}
         self._renderer = None
-        self._last = None  # as of the last reset or step: (None, names, MV views, time, hits, off-road, lateral)
+        self._last = None  # as of the last reset or step: (names, MV views, time, hits, off-road, lateral)
         self.np_random, _ = seeding.np_random()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -349,7 +349,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         if not self.agents:
             return {} if ego is None else {EGO: ego}
         names, policies = self._names[1:], self.mv_policies
-        views = self._last[2] if self.observations == "shared" else [observations[name] for name in names]
+        views = self._last[1] if self.observations == "shared" else [observations[name] for name in names]
         actions = {name: int(policies[name].act(view)) for name, view in zip(names, views, strict=True)}
         if ego is not None:
             actions[EGO] = ego
@@ -493,7 +493,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         rewards[EGO] = total_reward(parts, s.reward)
         mv_collisions = sorted({(names[c.a], names[c.b]) for c in contacts if not c.off_road and c.a != 0})
         time = self.decisions * self._period
-        self._last = (None, tuple(names), mv_obs, time, hit_by, off_road, lateral)  # render() and snapshot() read it
+        self._last = (tuple(names), mv_obs, time, hit_by, off_road, lateral)  # render() and snapshot() read it
         self._snapshot = None  # built when asked for
         if self.infos == "numeric":
             infos = self._numeric_infos(k, lanes, hit_by, off_road, ends, lateral, mv_obs, parts, mv_collisions, time)
@@ -594,7 +594,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         if self._last is None:
             raise RuntimeError("call reset() before snapshot()")
         if self._snapshot is None:
-            _, names, mv_obs, time, *_ = self._last
+            names, mv_obs, time, *_ = self._last
             state = self.world.state()
             self._snapshot = TrafficSnapshot(
                 names,
@@ -630,7 +630,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
 
     def _frame_infos(self) -> dict[str, dict]:
         """What the renderer reads of each vehicle, whatever ``infos`` the env gives."""
-        _, names, mv_obs, time, hit_by, off_road, lateral = self._last
+        names, mv_obs, time, hit_by, off_road, lateral = self._last
         sensing_range = self.scenario.mv_sensing_range
         frame = {
             EGO: {

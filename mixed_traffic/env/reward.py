@@ -1,4 +1,4 @@
-"""The ego's reward as named parts (SPEC §2): r = w_s r_s + w_v r_v + w_c r_c + w_h r_h.
+"""The ego's reward as named parts (the paper, Sec. IV-A): r = w_s r_s + w_v r_v + w_c r_c + w_h r_h.
 
 The parts are copied into ``info["reward_parts"]`` so that scoring reads the same names.
 """
