@@ -332,3 +332,33 @@ def test_the_supervisor_assumes_the_drivers_the_scenarios_mvs_share():
     assert SafetySupervisor.from_scenario(aggressive).params == aggressive.mvs[0].driver != RegretParams()
     mixed = mixed_traffic.load_scenario("heterogeneous-drivers")  # three profiles: the paper's Table I driver
     assert SafetySupervisor.from_scenario(mixed).params == RegretParams()
+
+
+def supervised_random_collisions(scenario: str, prediction: str, episodes: int) -> tuple[int, int]:
+    """(collisions, episodes in which green changed lanes at the first decision) of a random
+    ego behind the supervisor with ``prediction``."""
+    import numpy as np
+
+    env = mixed_traffic.ego_env(scenario)
+    supervisor = SafetySupervisor.from_scenario(env.scenario, prediction=prediction)
+    rng = np.random.default_rng(0)
+    collisions = changes_at_once = 0
+    for episode in range(episodes):
+        env.reset(seed=episode)
+        changes_at_once += int(env.snapshot().mv_lateral_actions[0] == LEFT)
+        done = False
+        while not done:
+            verdict = supervisor.check(int(rng.integers(9)), env.snapshot())
+            _, _, terminated, truncated, info = env.step(verdict.replacement)
+            done = terminated or truncated
+        collisions += int(info["collision"])
+    return collisions, changes_at_once
+
+
+def test_on_the_aggressive_family_only_a_supervisor_that_predicts_the_decision_keeps_a_random_ego_safe():
+    # green cuts in with room for an ego that brakes at its decision, not for one that waits to see it move
+    regret, changes = supervised_random_collisions("paper-two-lane-aggressive", "regret", 40)
+    assert regret == 0 and 10 <= changes <= 35  # both sides of the boundary
+    assert supervised_random_collisions("paper-two-lane-aggressive", "oracle", 40)[0] == 0
+    assert supervised_random_collisions("paper-two-lane-aggressive", "none", 40)[0] > 0
+    assert supervised_random_collisions("paper-two-lane-aggressive", "constant", 40)[0] > 0
