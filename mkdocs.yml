@@ -17,6 +17,7 @@ nav:
   - The benchmark: benchmark.md
   - Reproducibility: reproducibility.md
   - Performance: performance.md
+  - Architecture: architecture.md
   - API reference: api.md
 
 theme:

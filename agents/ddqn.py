@@ -18,11 +18,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from mixed_traffic.actions import N_ACTIONS
+from mixed_traffic.common.actions import N_ACTIONS
 from mixed_traffic.env.observe import EGO_OBS_SIZE
 from mixed_traffic.learner import Learner, Transition
 from mixed_traffic.safety import SafetySupervisor
-from mixed_traffic.scenario import Scenario
+from mixed_traffic.scenarios import Scenario
 
 
 @dataclass(frozen=True)

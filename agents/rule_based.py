@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
+from mixed_traffic.common.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
 from mixed_traffic.learner import Learner
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mixed_traffic.actions import KEEP_LANE, N_ACTIONS
+from mixed_traffic.common.actions import KEEP_LANE, N_ACTIONS
 from mixed_traffic.learner import Learner
 
 

@@ -32,10 +32,10 @@ from pathlib import Path
 import speed  # benchmarks/speed.py, beside this file
 
 import mixed_traffic
-from mixed_traffic import control
 from mixed_traffic.drivers import regret_driver
 from mixed_traffic.env import observe
 from mixed_traffic.env import parallel as parallel_module
+from mixed_traffic.world import control
 from mixed_traffic.world import world as world_module
 
 ARITHMETIC = [  # (module, attribute): what the stubbed loop replaces by a result worked out beforehand

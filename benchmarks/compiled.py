@@ -46,7 +46,7 @@ import speed  # benchmarks/speed.py, beside this file
 from pymunk._chipmunk_cffi import lib as chipmunk
 
 import mixed_traffic
-from mixed_traffic import control
+from mixed_traffic.world import control
 from mixed_traffic.world import world as world_module
 from mixed_traffic.world.vehicle import GRAVITY
 

@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 from mixed_traffic.benchmark import evaluate, get_suite, load_submission, write_results
+from mixed_traffic.benchmark.leaderboard import compared
 from mixed_traffic.benchmark.results import dumps
-from mixed_traffic.leaderboard import compared
 
 BASELINES = ["safe-ddqn", "ddqn", "rule-based", "cruise", "random"]
 

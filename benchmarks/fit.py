@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mixed_traffic.decisions import sample_decisions, simulate_decisions
 from mixed_traffic.drivers.data import DecisionData, read_decisions, write_decisions
 from mixed_traffic.regret import RegretParams, decision_boundary, fit, net_advantage
+from mixed_traffic.tools.decisions import sample_decisions, simulate_decisions
 
 TRUE = RegretParams()
 V_F = np.linspace(5.56, 16.67, 400)  # [m/s]

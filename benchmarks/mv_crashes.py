@@ -26,9 +26,9 @@ import time
 from collections import Counter
 
 import mixed_traffic
+from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.drivers.guard import GUARD_OFF, GuardParams
 from mixed_traffic.env.crashes import CAUSES
-from mixed_traffic.fileio import atomic_write_text
 from mixed_traffic.learner import make_learner
 from mixed_traffic.scenarios import builtin_names
 

@@ -21,6 +21,8 @@ Run::
     python benchmarks/prediction_band.py                                  # aggressive drivers
     python benchmarks/prediction_band.py --profile pilot-subject          # the Table I driver
     python benchmarks/prediction_band.py --speeds 12 12.5 13 --gaps 6 12 0.25 --figure band.png
+    python benchmarks/prediction_band.py --speeds 11.5 12 12.25 12.5 12.75 13 13.5 \\
+        --figure docs/figures/prediction_band.png --family 12.0 12.4 6.5 10.5    # the docs' figure
 """
 
 from __future__ import annotations
@@ -31,9 +33,9 @@ import dataclasses
 import numpy as np
 
 import mixed_traffic
-from mixed_traffic.actions import ACCELERATE, HOLD, KEEP, LEFT, action_index
-from mixed_traffic.drivers.profile import load_profile
+from mixed_traffic.common.actions import ACCELERATE, HOLD, KEEP, LEFT, action_index
 from mixed_traffic.safety import SafetySupervisor
+from mixed_traffic.scenarios.profile import load_profile
 
 RUNS = (("regret", ACCELERATE), ("regret", HOLD), ("none", ACCELERATE), ("none", HOLD))
 
@@ -69,7 +71,16 @@ def main(argv=None) -> int:
     parser.add_argument("--gaps", type=float, nargs=3, default=[6.0, 12.0, 0.25], metavar=("FROM", "TO", "STEP"))
     parser.add_argument("--red-gap", type=float, default=25.0, help="m, green's rear to red's, bumper to bumper")
     parser.add_argument("--figure", help="write the map as a PNG here")
+    parser.add_argument(
+        "--family",
+        type=float,
+        nargs=4,
+        metavar=("V0", "V1", "GAP0", "GAP1"),
+        help="draw a scenario family's box on the figure: its speeds and gaps",
+    )
     args = parser.parse_args(argv)
+    if args.family:
+        args.family = (args.family[:2], args.family[2:])
     gaps = np.arange(args.gaps[0], args.gaps[1] + 1e-9, args.gaps[2])
     grid = {}
     print(f"{args.profile} drivers; columns: gap [m]; k/C green keeps/changes at once; then regret-accelerate, ")
@@ -92,12 +103,20 @@ def draw(grid: dict, args) -> None:
     import matplotlib.pyplot as plt
 
     colours = {"keeps": "#d5dbdb", "safe": "#abebc6", "none": "#f5b041", "both": "#c0392b"}
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = plt.subplots(figsize=(9, 4.2))
     step = args.gaps[2]
+    speeds = sorted(set(args.speeds))
+    height = 0.8 * min((b - a for a, b in zip(speeds[:-1], speeds[1:], strict=True)), default=0.5)
     for (speed, gap), (changes, collided) in grid.items():
         regret_hit, none_hit = collided[0] or collided[1], collided[2] or collided[3]
         kind = "keeps" if not changes else "both" if regret_hit else "none" if none_hit else "safe"
-        ax.add_patch(plt.Rectangle((gap - step / 2, speed - 0.1), step, 0.2, color=colours[kind], linewidth=0))
+        ax.add_patch(
+            plt.Rectangle((gap - step / 2, speed - height / 2), step, height, color=colours[kind], linewidth=0)
+        )
+    if args.family:  # the scenario family's box: speeds and gaps it draws
+        (v0, v1), (g0, g1) = args.family
+        ax.add_patch(plt.Rectangle((g0, v0), g1 - g0, v1 - v0, fill=False, linestyle="--", linewidth=1.5))
+        ax.text(g1, v1, " the family", va="bottom", ha="right", fontsize=8)
     labels = {
         "keeps": "green keeps its lane at the start",
         "safe": "green changes; no supervisor collides",
@@ -109,12 +128,12 @@ def draw(grid: dict, args) -> None:
     gaps = sorted({gap for _, gap in grid})
     ax.set(
         xlim=(gaps[0] - step, gaps[-1] + step),
-        ylim=(min(args.speeds) - 0.2, max(args.speeds) + 0.2),
-        xlabel="gap ego front to green's rear at the start [m]",
+        ylim=(speeds[0] - height, speeds[-1] + height),
+        xlabel="gap, ego front to green's rear, at the start [m]",
         ylabel="ego approach speed [m/s]",
-        title=f"The paper's start with {args.profile} drivers: a supervised ego that accelerates or holds",
+        title=f"{args.profile} drivers: a supervised ego that proposes to accelerate or hold",
     )
-    ax.legend(loc="upper left", fontsize=8, bbox_to_anchor=(1.0, 1.0))
+    ax.legend(loc="upper left", fontsize=8, bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(args.figure, dpi=120)
     print(f"figure: {args.figure}")

@@ -39,10 +39,10 @@ from pathlib import Path
 import numpy as np
 
 import mixed_traffic
+from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.drivers.observation import MVObs
 from mixed_traffic.drivers.regret_driver import observed_range
 from mixed_traffic.env.neighbours import find_neighbours, lane_end_obstacles
-from mixed_traffic.fileio import atomic_write_text
 from mixed_traffic.learner import make_learner
 from mixed_traffic.scenarios import builtin_names
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 RUN = """
 import json, sys
-from mixed_traffic.training import read_jsonl, train
+from mixed_traffic.learning.training import read_jsonl, train
 folder, agent, epochs, num_envs, mode = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
 summary = train(folder, agent, epochs=epochs, eval_every=epochs, eval_episodes=1, num_envs=num_envs, vector_mode=mode)
 decisions = sum(r["steps"] for r in read_jsonl(folder + "/epochs.jsonl"))

@@ -18,9 +18,9 @@ import json
 import time
 
 import torch
+from mixed_traffic.agents.ddqn import SafeDDQN
 
 import mixed_traffic
-from agents.ddqn import SafeDDQN
 from mixed_traffic.learner import Transition
 
 

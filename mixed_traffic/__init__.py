@@ -17,8 +17,8 @@ from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.drivers.regret_driver import RegretDriver
 from mixed_traffic.env.ego import EgoEnv
 from mixed_traffic.env.parallel import MixedTrafficParallelEnv
-from mixed_traffic.scenario import Scenario, ScenarioError, builtin_names, load_scenario
-from mixed_traffic.vector import sb3_vec_env, vector_env
+from mixed_traffic.env.vector import sb3_vec_env, vector_env
+from mixed_traffic.scenarios import Scenario, ScenarioError, builtin_names, load_scenario
 
 try:
     __version__ = version("mixed-traffic")

@@ -1,6 +1,6 @@
 """The ego learner interface, and the registry that finds learners by name.
 
-A learner is what the training loop (:mod:`mixed_traffic.training`) and the benchmark's
+A learner is what the training loop (:mod:`mixed_traffic.learning.training`) and the benchmark's
 evaluation drive. They call, per decision::
 
     action = learner.act(observation, snapshot, explore=True)   # snapshot: env.snapshot()
@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from mixed_traffic.common.fileio import atomic_write
 from mixed_traffic.env.snapshot import TrafficSnapshot
-from mixed_traffic.fileio import atomic_write
-from mixed_traffic.scenario import Scenario
+from mixed_traffic.scenarios import Scenario
 
 ENTRY_POINT_GROUP = "mixed_traffic.learners"
 

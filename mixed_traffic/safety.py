@@ -45,12 +45,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mixed_traffic.actions import BRAKE, KEEP, N_ACTIONS, action_index, split
+from mixed_traffic.common.actions import BRAKE, KEEP, N_ACTIONS, action_index, split
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
 from mixed_traffic.env.neighbours import lane_end_obstacles
 from mixed_traffic.env.snapshot import TrafficSnapshot
-from mixed_traffic.scenario import Scenario
+from mixed_traffic.scenarios import Scenario
 
 CHANGING_SPEED = 0.3  # [m/s] an MV moving sideways faster than this is changing lanes
 PREDICTIONS = ("regret", "none", "constant", "oracle")  # how the MVs' lateral moves are predicted (step 1)
@@ -315,7 +315,7 @@ class SafetySupervisor:
             too_close = gap < self.d_s + np.where(ahead, closing * closing / (2 * a), 0.0)
         else:
             too_close = gap < self.d_s
-        # Action = 3 * lateral part + longitudinal part (mixed_traffic.actions): (3, 3, m, K) -> (9, m, K).
+        # Action = 3 * lateral part + longitudinal part (mixed_traffic.common.actions): (3, 3, m, K) -> (9, m, K).
         sharing = overlap[:, None] & ahead_or_alongside if self.exempt_followers else overlap[:, None]
         conflict = (sharing | entering[:, None]) & too_close
         conflict = conflict.reshape(N_ACTIONS, len(near), len(self._k))

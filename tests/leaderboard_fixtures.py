@@ -5,10 +5,10 @@ and come with a submission folder whose files they hash, so that ``leaderboard b
 """
 
 from mixed_traffic.benchmark import get_suite
+from mixed_traffic.benchmark.leaderboard import results_filename
 from mixed_traffic.benchmark.results import seeds_by_rule, write_results
 from mixed_traffic.benchmark.scoring import score_overall, score_scenario
 from mixed_traffic.benchmark.submission import files_sha256
-from mixed_traffic.leaderboard import results_filename
 
 
 def record(seed: int, outcome: str, ret: float) -> dict:

@@ -3,10 +3,10 @@ import pygame
 import pytest
 
 from mixed_traffic.cli import main
-from mixed_traffic.drive_tool import BAR, DriveSession, drive
 from mixed_traffic.drivers.data import read_decisions
 from mixed_traffic.drivers.observation import CROSSING, MV_OBS_SIZE, MVObs
 from mixed_traffic.env import render
+from mixed_traffic.tools.drive import BAR, DriveSession, drive
 
 # The paper's layout with every vehicle at the traffic's 5.56 m/s: green, blocked by red,
 # 10 m ahead of the ego in the other lane; the built-in scenarios may change, this does not.

@@ -5,8 +5,8 @@ import pytest
 from mixed_traffic.cli import main
 from mixed_traffic.drivers.data import read_decisions
 from mixed_traffic.drivers.decision import DecisionRule
-from mixed_traffic.drivers.profile import load_profile
 from mixed_traffic.regret import net_advantage
+from mixed_traffic.scenarios.profile import load_profile
 
 
 def test_simulate_fit_and_plot_a_driver(tmp_path, capsys):

@@ -16,7 +16,7 @@ import pytest
 from test_training import SHORT
 
 from mixed_traffic.cli import main
-from mixed_traffic.training import Run, RunConfig, RunError, read_jsonl, train
+from mixed_traffic.learning.training import Run, RunConfig, RunError, read_jsonl, train
 
 CLI = [sys.executable, "-m", "mixed_traffic.cli"]
 SETTINGS = {"seed": 0, "eval_every": 2, "eval_episodes": 1}
@@ -192,7 +192,7 @@ def test_resume_takes_more_epochs_not_fewer_and_run_and_summary_agree(tmp_path, 
 
 
 def test_a_run_records_its_environment_and_a_resume_elsewhere_only_warns(tmp_path, short, caplog):
-    from mixed_traffic import provenance
+    from mixed_traffic.common import provenance
 
     folder = tmp_path / "run"
     summary = train(folder, "ddqn", epochs=2, scenario=short, **SETTINGS)
@@ -200,7 +200,7 @@ def test_a_run_records_its_environment_and_a_resume_elsewhere_only_warns(tmp_pat
     assert run["environment"]["packages"] == provenance.environment()["packages"] == summary["environment"]["packages"]
     run["environment"]["cpu"] = "another processor"
     (folder / "run.json").write_text(json.dumps(run))
-    with caplog.at_level("WARNING", logger="mixed_traffic.training"):
+    with caplog.at_level("WARNING", logger="mixed_traffic.learning.training"):
         train(folder, "ddqn", epochs=4, scenario=short, resume=True, **SETTINGS)
     assert any("cpu: 'another processor'" in r.getMessage() for r in caplog.records)
     assert json.loads((folder / "run.json").read_text())["environment"]["cpu"] == "another processor"
@@ -340,7 +340,7 @@ def test_a_second_trainer_in_a_folder_is_refused_naming_the_first(tmp_path, shor
             sys.executable,
             "-c",
             "import sys, time\n"
-            "from mixed_traffic.training import Run, RunConfig\n"
+            "from mixed_traffic.learning.training import Run, RunConfig\n"
             f"run = Run({str(folder)!r}, RunConfig(agent='random', scenario={short!r}, epochs=5))\n"
             "print('ready', flush=True)\n"
             "time.sleep(120)\n",
@@ -412,7 +412,8 @@ def test_workers_of_reproduce_die_when_its_process_is_killed(tmp_path, short):
         [
             sys.executable,
             "-c",
-            f"from mixed_traffic.reproduce import Plan, reproduce\nreproduce({str(out)!r}, {plan}, workers=2)\n",
+            "from mixed_traffic.learning.reproduce import Plan, reproduce\n"
+            f"reproduce({str(out)!r}, {plan}, workers=2)\n",
         ]
     )
     folders = [out / agent / "seed-0" for agent in ("safe-ddqn", "ddqn")]

@@ -3,7 +3,7 @@ import stat
 
 import pytest
 
-from mixed_traffic.fileio import atomic_write, atomic_write_text
+from mixed_traffic.common.fileio import atomic_write, atomic_write_text
 
 
 def test_an_atomic_write_gets_the_mode_a_plain_write_would(tmp_path):
@@ -49,7 +49,7 @@ def test_a_full_disk_under_torch_save_raises_the_os_error_naming_the_file(tmp_pa
 
 
 def test_a_folder_lock_refuses_a_second_holder_naming_the_first_and_frees_on_release(tmp_path):
-    from mixed_traffic.fileio import FolderBusy, FolderLock
+    from mixed_traffic.common.fileio import FolderBusy, FolderLock
 
     first = FolderLock(tmp_path)
     first.acquire()
@@ -61,7 +61,7 @@ def test_a_folder_lock_refuses_a_second_holder_naming_the_first_and_frees_on_rel
 
 
 def test_temporaries_of_atomic_writes_are_found_and_removed(tmp_path):
-    from mixed_traffic.fileio import remove_temporaries
+    from mixed_traffic.common.fileio import remove_temporaries
 
     (tmp_path / ".checkpoint.pt.abc123.tmp").write_bytes(b"half")
     (tmp_path / "epochs.jsonl").write_text("{}\n")

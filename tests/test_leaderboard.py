@@ -3,9 +3,9 @@ import json
 from leaderboard_fixtures import write_board
 
 from mixed_traffic.benchmark import RANKING_RULE, evaluate, get_suite, load_submission, write_results
+from mixed_traffic.benchmark.leaderboard import build, load_board, stored_results, verify_one
 from mixed_traffic.benchmark.scoring import score_overall, score_scenario
 from mixed_traffic.cli import main
-from mixed_traffic.leaderboard import build, load_board, stored_results, verify_one
 
 ENTRIES = [("careful", 0, 100.0), ("fast", 3, 900.0), ("also-careful", 0, 300.0), ("quick-look", 0, 5000.0, False)]
 

@@ -371,7 +371,7 @@ def test_text_from_results_renders_as_text_in_the_markdown_board():
     markdown_it = pytest.importorskip("markdown_it")
     from leaderboard_fixtures import fake_results
 
-    from mixed_traffic.leaderboard import Board, Entry, markdown
+    from mixed_traffic.benchmark.leaderboard import Board, Entry, markdown
 
     names = ["<img src=x onerror=alert(1)>", "[x](javascript:alert(1))", "a | b", "*bold* `code` \\\\ _u_", "x\ny"]
     entries = tuple(Entry(n, fake_results(f"n{i}", i, 10.0 * i), None) for i, n in enumerate(names))

@@ -5,8 +5,8 @@ import shutil
 import pytest
 from leaderboard_fixtures import fake_results, write_board
 
-from mixed_traffic.leaderboard import Board, Entry, build
-from mixed_traffic.leaderboard_page import page
+from mixed_traffic.benchmark.leaderboard import Board, Entry, build
+from mixed_traffic.benchmark.leaderboard.page import page
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"

@@ -5,10 +5,10 @@ import json
 from leaderboard_fixtures import fake_results, write_board, write_submission
 
 from mixed_traffic.benchmark import get_suite
+from mixed_traffic.benchmark.leaderboard import claimed_name, load_board, results_filename, suite_of
 from mixed_traffic.benchmark.results import results_problem, seeds_by_rule, write_results
 from mixed_traffic.benchmark.scoring import FAILURE_RANKING_RULE, RANKING_RULE, score_overall, score_scenario
 from mixed_traffic.cli import main
-from mixed_traffic.leaderboard import claimed_name, load_board, results_filename, suite_of
 
 # (name, collisions of 10, base return); the road-leaver never collides: 6 of 10 episodes end off the road
 ENTRIES = [("survivor", 1, 100.0), ("road-leaver", 0, 50.0)]
@@ -92,7 +92,7 @@ def test_v2_results_without_the_failure_ratio_or_stopped_by_collisions_are_refus
 
 def test_verify_reproduces_a_v2_result_and_catches_a_changed_one(tmp_path):
     from mixed_traffic.benchmark import evaluate, load_submission
-    from mixed_traffic.leaderboard import verify_one
+    from mixed_traffic.benchmark.leaderboard import verify_one
 
     folder = tmp_path / "submissions" / "cruise"
     folder.mkdir(parents=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from packaging.requirements import Requirement
 
-from mixed_traffic import provenance
+from mixed_traffic.common import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 

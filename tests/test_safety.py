@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, N_ACTIONS, RIGHT, action_index, split
+from mixed_traffic.common.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, N_ACTIONS, RIGHT, action_index, split
 from mixed_traffic.regret import RegretParams, decision_boundary
 from mixed_traffic.safety import PREDICTIONS, SafetySupervisor
 

@@ -3,10 +3,10 @@ import time
 import numpy as np
 import pytest
 
-from mixed_traffic.drivers.profile import load_profile
 from mixed_traffic.regret import RegretParams
-from mixed_traffic.scenario import ScenarioError, builtin_names, load_scenario
+from mixed_traffic.scenarios import ScenarioError, builtin_names, load_scenario
 from mixed_traffic.scenarios.distributions import Uniform
+from mixed_traffic.scenarios.profile import load_profile
 
 MINIMAL = """
 schema = 1

@@ -5,10 +5,9 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import mixed_traffic
-from mixed_traffic.actions import KEEP_LANE, action_index
-from mixed_traffic.drivers.profile import load_profile
-from mixed_traffic.scenario import builtin_folder
-from mixed_traffic.scenarios import builtin_descriptions, builtin_names, load_scenario
+from mixed_traffic.common.actions import KEEP_LANE, action_index
+from mixed_traffic.scenarios import builtin_descriptions, builtin_folder, builtin_names, load_scenario
+from mixed_traffic.scenarios.profile import load_profile
 
 BRAKE_IN_LANE = action_index(1, 0)
 LIBRARY = {

@@ -9,9 +9,8 @@ import pytest
 import mixed_traffic
 from mixed_traffic.cli import main
 from mixed_traffic.drivers.decision import DecisionRule
-from mixed_traffic.drivers.profile import load_profile
-from mixed_traffic.scenario import builtin_folder
-from mixed_traffic.scenarios import ScenarioError, load_scenario
+from mixed_traffic.scenarios import ScenarioError, builtin_folder, load_scenario
+from mixed_traffic.scenarios.profile import load_profile
 
 BASE = """schema = 2
 name = "crowd"

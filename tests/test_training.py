@@ -4,8 +4,8 @@ import os
 import pytest
 
 from mixed_traffic.cli import main
-from mixed_traffic.reproduce import ABLATION, Plan, reproduce
-from mixed_traffic.training import Run, RunError, read_jsonl, train
+from mixed_traffic.learning.reproduce import ABLATION, Plan, reproduce
+from mixed_traffic.learning.training import Run, RunError, read_jsonl, train
 
 SHORT = """
 schema = 1
@@ -236,7 +236,7 @@ def test_reproduce_on_ray_trains_the_same_runs_as_local_processes(tmp_path, shor
 def test_training_runs_on_one_torch_thread_and_restores_the_count(tmp_path, short, monkeypatch):
     import torch
 
-    import mixed_traffic.training as training
+    import mixed_traffic.learning.training as training
 
     seen = []
     one_epoch = training.Run._one_round

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.vector import SyncVectorEnv
+from mixed_traffic.env.vector import SyncVectorEnv
 
 SHORT = {"time_limit": 3.0}  # 15 decisions: several autoresets in a short run
 

@@ -2,8 +2,8 @@
 
 import json
 
-from mixed_traffic import provenance
 from mixed_traffic.commands import leaderboard
+from mixed_traffic.common import provenance
 
 
 def test_the_lock_line_names_the_lock_and_no_warning_when_versions_agree(monkeypatch):

@@ -1,6 +1,6 @@
 """One evaluation episode: the ego's learner drives, and the harness records what scoring needs.
 
-Besides :func:`mixed_traffic.training.play_episode`'s figures, an episode records its
+Besides :func:`mixed_traffic.learning.training.play_episode`'s figures, an episode records its
 headway violations (decisions with ``reward_parts["headway"] < 0``), its MV-MV collisions
 and those of them near the ego (:data:`NEAR_EGO_RANGE`, :data:`NEAR_EGO_WINDOW`), and a
 fingerprint of its trajectory (first observation, the ego's actions, outcome and return) to tell distinct episodes
@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from mixed_traffic.actions import N_ACTIONS
+from mixed_traffic.common.actions import N_ACTIONS
 from mixed_traffic.learner import Learner, Transition
-from mixed_traffic.training import outcome_of
+from mixed_traffic.learning.training import outcome_of
 
 NEAR_EGO_RANGE = 10.0  # [m] centre to centre: the ego is "near" an MV within this distance
 NEAR_EGO_WINDOW = 2.0  # [s] an MV-MV collision counts as ego-caused if the ego was near one of the two this recently
@@ -54,7 +54,7 @@ def evaluate_episode(
     """Play one episode with env seed ``seed``; return its record (plain JSON values).
 
     Greedy by default; with ``explore`` (the training track) the learner also observes
-    and updates after every decision, as in :func:`mixed_traffic.training.play_episode`.
+    and updates after every decision, as in :func:`mixed_traffic.learning.training.play_episode`.
     ``learner`` is anything with a learner's ``act``, ``observe`` and ``update`` (the
     benchmark passes :class:`~mixed_traffic.benchmark.sandbox.RemotePolicy`); ``begin`` is
     called with the first snapshot, after the env's reset.

@@ -88,7 +88,7 @@ class Host:
 
     def _task(self, body) -> None:
         from mixed_traffic.learner import Learner, make_learner
-        from mixed_traffic.scenario import load_scenario
+        from mixed_traffic.scenarios import load_scenario
 
         task = json.loads(bytes(body))
         self.agent = task["agent"]

@@ -18,7 +18,7 @@ An act request carries the ego's observation and the traffic snapshot as plain a
 (what :class:`~mixed_traffic.env.snapshot.TrafficSnapshot` holds), and, while training,
 the reward and termination of the previous decision: the policy process feeds the
 learner ``observe`` and ``update`` with them before it asks for the next action, in the
-order :func:`mixed_traffic.training.play_episode` calls them. Any reply may instead be
+order :func:`mixed_traffic.learning.training.play_episode` calls them. Any reply may instead be
 ``{"error": "one line"}``: the submission's own exception, which fails it.
 
 Policy to harness: a frame of at most :data:`MAX_REPLY` bytes of JSON, one object with
@@ -32,7 +32,7 @@ import struct
 
 import numpy as np
 
-from mixed_traffic.actions import N_ACTIONS
+from mixed_traffic.common.actions import N_ACTIONS
 
 MAX_REPLY = 4096  # [bytes] the longest reply the harness reads
 MAX_REQUEST = 60_000  # [bytes] requests stay below a pipe's buffer: writing one never blocks

@@ -9,9 +9,9 @@ and the records, merged in task order, are the same bytes. Every node needs bubb
 
 from __future__ import annotations
 
-from mixed_traffic.benchmark.jobs import RayUnavailable, run_jobs
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, SandboxUnavailable, Task
 from mixed_traffic.benchmark.submission import Submission, SubmissionError
+from mixed_traffic.common.jobs import RayUnavailable, run_jobs
 
 __all__ = ["RayUnavailable", "run_on_ray"]
 

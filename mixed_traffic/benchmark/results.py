@@ -17,7 +17,7 @@ import os
 import re
 from pathlib import Path
 
-from mixed_traffic.fileio import atomic_write
+from mixed_traffic.common.fileio import atomic_write
 
 OUTCOMES = ("collision", "off-road", "reached-end", "time-limit")
 TOP_KEYS = ("format", "suite", "track", "complete", "narrowed", "package_version", "commit", "submission")
@@ -273,7 +273,7 @@ def _narrowing(data, suite) -> tuple[list[str] | None, int | None]:
 
 def _deployment_scenario(name: str, value, suite, episodes: int | None) -> None:
     from mixed_traffic.benchmark.scoring import score_scenario
-    from mixed_traffic.scenario import load_template
+    from mixed_traffic.scenarios import load_template
 
     where = f"scenarios.{name}"
     _need(isinstance(value, dict), where, "an object", value)
@@ -308,7 +308,7 @@ def _deployment_scenario(name: str, value, suite, episodes: int | None) -> None:
 
 def _training_body(data, suite, episodes: int | None) -> None:
     from mixed_traffic.benchmark.scoring import score_scenario
-    from mixed_traffic.training import train_seed
+    from mixed_traffic.learning.training import train_seed
 
     track = suite.training
     epochs = track.epochs if episodes is None else min(episodes, track.epochs)
@@ -359,7 +359,7 @@ def results_problem(data) -> str | None:
         _need(data["track"] in ("deployment", "training"), "track", "deployment or training", data["track"])
         for key in ("package_version", "commit"):
             _need(_is_str(data[key]), key, "a string", data[key])
-        if "environment" in data:  # what it ran with (mixed_traffic.provenance); older results lack it
+        if "environment" in data:  # what it ran with (mixed_traffic.common.provenance); older results lack it
             environment = data["environment"]
             _need(isinstance(environment, dict), "environment", "an object", environment)
             lock = environment.get("lock_sha256")

@@ -18,14 +18,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import mixed_traffic
-from mixed_traffic import provenance
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
 from mixed_traffic.benchmark.scoring import score_overall, score_scenario
 from mixed_traffic.benchmark.stats import wilson
 from mixed_traffic.benchmark.submission import Submission, SubmissionError
 from mixed_traffic.benchmark.suite import Suite, SuiteError
-from mixed_traffic.scenario import load_template
-from mixed_traffic.training import train_seed
+from mixed_traffic.common import provenance
+from mixed_traffic.learning.training import train_seed
+from mixed_traffic.scenarios import load_template
 
 RESULTS_FORMAT = 1
 TRACKS = ("deployment", "training")

@@ -581,7 +581,7 @@ def run_task(submission: Submission, task: Task, process: PolicyProcess):
     """
     import mixed_traffic
     from mixed_traffic.benchmark.episode import evaluate_episode
-    from mixed_traffic.training import train_seed
+    from mixed_traffic.learning.training import train_seed
 
     env = mixed_traffic.ego_env(task.scenario)
     policy = RemotePolicy(process)

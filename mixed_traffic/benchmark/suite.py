@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mixed_traffic.benchmark.scoring import FAILURE_OUTCOMES
-from mixed_traffic.scenario import builtin_folder, builtin_names
+from mixed_traffic.scenarios import builtin_folder, builtin_names
 
 SEED_BASE = 10**10  # first evaluation seed; training seeds stay far below
 SCENARIO_SEED_STRIDE = 10**6  # seeds of the j-th scenario of a suite start at SEED_BASE + j * stride

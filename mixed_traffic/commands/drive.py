@@ -12,8 +12,8 @@ def cmd_drive(args) -> int:
         import pygame
     except ImportError:
         raise CommandError('the drive tool needs pygame: pip install "mixed-traffic[render]"') from None
-    from mixed_traffic.drive_tool import DriveSession, drive
     from mixed_traffic.drivers.data import write_decisions
+    from mixed_traffic.tools.drive import DriveSession, drive
 
     try:
         session = DriveSession(

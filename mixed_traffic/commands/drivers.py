@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from mixed_traffic.cli import CommandError
+from mixed_traffic.common.fileio import atomic_write, atomic_write_text
 from mixed_traffic.drivers.data import DecisionDataError, read_decisions, write_decisions
 from mixed_traffic.drivers.decision import MAX_K, DecisionRule
-from mixed_traffic.drivers.profile import DriverProfile, ProfileError, load_profile, save_profile
-from mixed_traffic.fileio import atomic_write, atomic_write_text
-from mixed_traffic.scenario import ScenarioError
+from mixed_traffic.scenarios import ScenarioError
+from mixed_traffic.scenarios.profile import DriverProfile, ProfileError, load_profile, save_profile
 
 
 def cmd_fit(args) -> int:
@@ -64,7 +64,7 @@ def fit_summary(result) -> str:
 def cmd_simulate(args) -> int:
     from tqdm import tqdm
 
-    from mixed_traffic.decisions import sample_decisions, simulate_decisions
+    from mixed_traffic.tools.decisions import sample_decisions, simulate_decisions
 
     profile = _load_profile(args.profile)
     if args.noise is not None and not (args.noise >= 0 and math.isfinite(args.noise)):

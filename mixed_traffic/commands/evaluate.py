@@ -12,7 +12,7 @@ from mixed_traffic.cli import CommandError
 def _out_path(out: str, name: str, track: str, batch: bool, suite: str) -> Path:
     """``--out`` itself for one submission and a ``.json`` path; else the leaderboard's file name
     in the folder ``--out``: ``NAME.json`` (suite v1), ``NAME.v2.json``, ``NAME[.v2].training.json``."""
-    from mixed_traffic.leaderboard import results_filename
+    from mixed_traffic.benchmark.leaderboard import results_filename
 
     if not batch and out.endswith(".json"):
         return Path(out)

@@ -11,7 +11,7 @@ from mixed_traffic.cli import CommandError
 
 
 def cmd_build(args) -> int:
-    from mixed_traffic.leaderboard import Refused, build
+    from mixed_traffic.benchmark.leaderboard import Refused, build
 
     try:
         board = build(args.root)
@@ -32,7 +32,7 @@ def cmd_verify(args) -> int:
     from tqdm import tqdm
 
     from mixed_traffic.benchmark import SubmissionError
-    from mixed_traffic.leaderboard import stored_results, verify_one
+    from mixed_traffic.benchmark.leaderboard import stored_results, verify_one
 
     try:
         paths = stored_results(args.root, args.names, args.track)
@@ -65,7 +65,7 @@ def cmd_verify(args) -> int:
 
 def _lock_lines() -> list[str]:
     """Which lock verify runs under, and a warning where the installed versions differ from it."""
-    from mixed_traffic import provenance
+    from mixed_traffic.common import provenance
 
     lock = provenance.lock_sha256()
     if lock is None:
@@ -82,7 +82,7 @@ def _warn_about_lock(path: Path) -> None:
     """Warn where a results file was made under another lock than the one installed."""
     import json
 
-    from mixed_traffic import provenance
+    from mixed_traffic.common import provenance
 
     try:
         recorded = json.loads(path.read_text(encoding="utf-8")).get("environment", {}).get("lock_sha256")
@@ -100,9 +100,9 @@ def cmd_hash(args) -> int:
     """Print the hash of submissions' files; with ``--write``, record it in their results files that
     lack it (results written before results recorded it). A file whose hash differs is never rewritten."""
     from mixed_traffic.benchmark import SubmissionError, read_results, write_results
+    from mixed_traffic.benchmark.leaderboard import claimed_name, stored_results
     from mixed_traffic.benchmark.results import ResultsError
     from mixed_traffic.benchmark.submission import load_submission
-    from mixed_traffic.leaderboard import claimed_name, stored_results
 
     root = Path(args.root)
     try:

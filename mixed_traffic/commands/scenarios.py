@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mixed_traffic.actions import KEEP_LANE
+from mixed_traffic.common.actions import KEEP_LANE
 from mixed_traffic.scenarios import ScenarioError, builtin_descriptions, load_scenario, load_template
 from mixed_traffic.scenarios.build import build
 from mixed_traffic.scenarios.distributions import is_random

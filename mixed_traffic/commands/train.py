@@ -12,7 +12,7 @@ from mixed_traffic.cli import CommandError
 
 def cmd_train(args) -> int:
     from mixed_traffic.learner import CheckpointError, learner_names
-    from mixed_traffic.training import RunError, RunInterrupted, train
+    from mixed_traffic.learning.training import RunError, RunInterrupted, train
 
     if args.agent not in learner_names():
         raise CommandError(f"unknown agent {args.agent!r}; installed learners: {', '.join(learner_names())}")
@@ -72,7 +72,7 @@ def supervision_options(args) -> dict:
 
 def os_error_line(error: OSError) -> str:
     """A failed read or write as one line: the file, the cause, and the way on."""
-    from mixed_traffic.fileio import describe
+    from mixed_traffic.common.fileio import describe
 
     if error.errno == errno.ENOSPC:
         return f"{describe(error)}: free some space, then run the command again with --resume"
@@ -95,7 +95,7 @@ def require_matplotlib() -> None:
 
 
 def _variant_groups() -> dict[str, tuple[str, ...]]:
-    from mixed_traffic.reproduce import ABLATION, AGENTS, DEPARTURES
+    from mixed_traffic.learning.reproduce import ABLATION, AGENTS, DEPARTURES
 
     return {"ablation": ABLATION, "departures": DEPARTURES, "table4": AGENTS}
 
@@ -104,7 +104,7 @@ VARIANT_GROUPS = _variant_groups()
 
 
 def cmd_reproduce(args) -> int:
-    from mixed_traffic.reproduce import Plan, reproduce, table_markdown
+    from mixed_traffic.learning.reproduce import Plan, reproduce, table_markdown
 
     require_matplotlib()
 
@@ -121,10 +121,10 @@ def cmd_reproduce(args) -> int:
         plan = Plan(**{**plan.__dict__, **overrides})
         if "epochs" in overrides and not args.quick:  # keep the paper's schedule in proportion: 1000 of 1500
             plan = Plan(**{**plan.__dict__, "epsilon_decay_epochs": max(1, round(plan.epochs * 2 / 3))})
-    from mixed_traffic.benchmark.jobs import RayUnavailable
+    from mixed_traffic.common.jobs import RayUnavailable
     from mixed_traffic.learner import CheckpointError
-    from mixed_traffic.reproduce import Stopped
-    from mixed_traffic.training import RunError
+    from mixed_traffic.learning.reproduce import Stopped
+    from mixed_traffic.learning.training import RunError
 
     try:
         table = reproduce(args.out, plan, workers=args.workers, progress=not args.no_progress, ray_address=args.ray)
@@ -143,7 +143,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from mixed_traffic.plots import plot_runs
+    from mixed_traffic.learning.plots import plot_runs
 
     require_matplotlib()
 
@@ -215,7 +215,7 @@ def register(commands) -> None:
     reproduce.add_argument("--epochs", type=int, help="epochs per run (default: 1500, --quick: 120)")
     reproduce.add_argument("--seeds", type=int, nargs="+", help="seeds (default: 0 1 2, --quick: 0)")
     reproduce.add_argument("--quick", action="store_true", help="a short version that finishes in a few minutes")
-    from mixed_traffic.reproduce import VARIANTS
+    from mixed_traffic.learning.reproduce import VARIANTS
 
     reproduce.add_argument(
         "--variants",

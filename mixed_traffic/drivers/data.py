@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mixed_traffic.fileio import atomic_write_text
+from mixed_traffic.common.fileio import atomic_write_text
 
 COLUMNS = ("v_s", "v_c", "v_f", "v_b", "d", "decision")
 NUMERIC = COLUMNS[:-1]

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
+from mixed_traffic.common.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
 from mixed_traffic.drivers.decision import DETERMINISTIC, Decider, DecisionRule
 from mixed_traffic.drivers.following import IDMParams, idm_acceleration
 from mixed_traffic.drivers.guard import GUARD_OFF, GuardParams, can_follow, emergency_deceleration

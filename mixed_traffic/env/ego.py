@@ -1,6 +1,6 @@
 """The Gymnasium env of the ego alone; its MVs are driven by their policies.
 
-| Action space      | ``Discrete(9)``: ``3 * lateral + longitudinal`` (see :mod:`mixed_traffic.actions`) |
+| Action space      | ``Discrete(9)``: ``3 * lateral + longitudinal`` (see :mod:`mixed_traffic.common.actions`) |
 |-------------------|-------------------------------------------------------------------------------------|
 | Observation space | ``Box(-1, 1, (12,), float32)``: the affordance indicators of :mod:`~mixed_traffic.env.observe` |
 | Reward            | ``w_s r_s + w_v r_v + w_c r_c + w_h r_h``; the parts are in ``info["reward_parts"]`` |
@@ -32,9 +32,9 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 
-from mixed_traffic.actions import KEEP_LANE, split
+from mixed_traffic.common.actions import KEEP_LANE, split
 from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv, check_keywords
-from mixed_traffic.scenario import Scenario
+from mixed_traffic.scenarios import Scenario
 
 
 class EgoEnv(gym.Env):

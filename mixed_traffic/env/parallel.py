@@ -2,7 +2,7 @@
 
 | Agents            | ``"ego"`` and one per MV, named as in the scenario (``"green"``, ``"red"``)   |
 |-------------------|--------------------------------------------------------------------------------|
-| Action space      | ``Discrete(9)`` for everyone (see :mod:`mixed_traffic.actions`)               |
+| Action space      | ``Discrete(9)`` for everyone (see :mod:`mixed_traffic.common.actions`)               |
 | Ego observation   | ``Box(-1, 1, (12,), float32)``: the paper's affordance indicators              |
 | MV observation    | ``Box(low, high, (20,), float32)``: the driver's view in m and m/s (``MVObs``) |
 | Ego reward        | the paper's, from named parts (``info["ego"]["reward_*"]``, or ``reward_parts``) |
@@ -111,8 +111,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from mixed_traffic import actions as act
-from mixed_traffic.control import LowLevelController
+from mixed_traffic.common import actions as act
 from mixed_traffic.drivers.regret_driver import RegretDriver, is_blocked, side_advantages
 from mixed_traffic.env import observe
 from mixed_traffic.env.crashes import crash_cause
@@ -120,9 +119,9 @@ from mixed_traffic.env.inflow import InflowQueue, schedule
 from mixed_traffic.env.neighbours import find_neighbours, lane_end_obstacles
 from mixed_traffic.env.reward import reward_parts, total_reward
 from mixed_traffic.env.snapshot import TrafficSnapshot
-from mixed_traffic.scenario import Scenario, ScenarioError, load_scenario
-from mixed_traffic.scenarios import population
+from mixed_traffic.scenarios import Scenario, ScenarioError, load_scenario, population
 from mixed_traffic.scenarios.model import did_you_mean
+from mixed_traffic.world.control import LowLevelController
 from mixed_traffic.world.world import World
 
 EGO = "ego"

@@ -24,7 +24,7 @@ import numpy as np
 
 from mixed_traffic.drivers.observation import CROSSING, SIDES, MVObs
 from mixed_traffic.drivers.regret_driver import observed_range
-from mixed_traffic.scenario import Scenario
+from mixed_traffic.scenarios import Scenario
 
 PIXELS_PER_METRE = 8
 VIEW_LENGTH = 120.0  # [m] of road shown, 30 m behind the ego and 90 m ahead

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from mixed_traffic.scenario import RewardConfig
+from mixed_traffic.scenarios import RewardConfig
 
 
 def speed_reward(v_x: float, cfg: RewardConfig) -> float:

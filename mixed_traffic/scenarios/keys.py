@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from mixed_traffic.drivers.decision import MAX_K, RULES
-from mixed_traffic.drivers.profile import REGRET_LIMITS
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.scenarios.model import TERMINATIONS, InflowSpec, RewardConfig, SafetyConfig, Scenario
 from mixed_traffic.scenarios.population import MAX_SPREAD
+from mixed_traffic.scenarios.profile import REGRET_LIMITS
 from mixed_traffic.world.road import Road
 from mixed_traffic.world.vehicle import VehicleSpec
 

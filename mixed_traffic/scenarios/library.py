@@ -4,21 +4,13 @@ from __future__ import annotations
 
 import os
 import tomllib
-from importlib import resources
 from pathlib import Path
 
-from mixed_traffic.drivers.profile import UnreadableFile, looks_like_path, read_toml_text
 from mixed_traffic.scenarios.build import build
+from mixed_traffic.scenarios.files import builtin_folder
 from mixed_traffic.scenarios.model import Scenario, ScenarioError, did_you_mean
 from mixed_traffic.scenarios.parse import Template, parse
-
-
-def builtin_folder():
-    """The built-in scenarios: the source tree's ``scenarios/``, or its copy in an installed wheel."""
-    source_tree = Path(__file__).resolve().parents[2] / "scenarios"
-    if (source_tree / "paper-two-lane.toml").is_file():
-        return source_tree
-    return resources.files("mixed_traffic._scenarios")
+from mixed_traffic.scenarios.profile import UnreadableFile, looks_like_path, read_toml_text
 
 
 def builtin_names() -> list[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -219,8 +220,6 @@ class Scenario:
         updated = dataclasses.replace(self, **changes, overrides=self.overrides + tuple(overrides.items()))
         problems = check_scenario(updated)
         if problems:
-            from mixed_traffic.scenarios.parse import cap
-
             raise ScenarioError(source="overrides", problems=cap(problems))
         return updated
 
@@ -267,3 +266,30 @@ __all__ = [
     "ScenarioError",
     "TERMINATIONS",
 ]
+
+
+SHOWN = 10  # problems of one kind shown before the rest are counted
+
+
+def cap(problems: list[Problem], shown: int = SHOWN) -> list[Problem]:
+    """The problems with at most ``shown`` of each kind, and one line that counts the rest of a kind.
+
+    A kind: overlaps, or problems at the same key of different tables (``mvs[*].speed``).
+    """
+    kinds: dict[str, list[Problem]] = {}
+    for p in problems:
+        kinds.setdefault(_kind(p), []).append(p)
+    out = []
+    for p in problems:
+        same = kinds[_kind(p)]
+        if len(same) <= shown or any(p is q for q in same[:shown]):
+            out.append(p)
+        elif p is same[shown]:
+            rest = len(same) - shown
+            what = "overlaps" if _kind(p) == "overlaps" else f"problems at {_kind(p)}"
+            out.append(Problem("", f"... and {rest:,} more {what}"))
+    return out
+
+
+def _kind(p: Problem) -> str:
+    return "overlaps" if "overlap at the start" in p.message else re.sub(r"\[\d+\]", "[*]", p.path)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
@@ -19,15 +18,6 @@ from pathlib import Path
 from typing import Any
 
 from mixed_traffic.drivers.guard import GuardParams
-from mixed_traffic.drivers.profile import (
-    ProfileError,
-    UnreadableFile,
-    builtin_profile_names,
-    load_profile,
-    looks_like_path,
-    parse_profile,
-    read_toml_text,
-)
 from mixed_traffic.scenarios.distributions import Choice, Uniform, is_random
 from mixed_traffic.scenarios.keys import (
     DECISIONS_KEY,
@@ -43,11 +33,19 @@ from mixed_traffic.scenarios.keys import (
     Key,
 )
 from mixed_traffic.scenarios.lines import key_lines, line_of
-from mixed_traffic.scenarios.model import TERMINATIONS, Problem, ScenarioError, did_you_mean
+from mixed_traffic.scenarios.model import TERMINATIONS, Problem, ScenarioError, cap, did_you_mean
 from mixed_traffic.scenarios.population import WEIGHT_TOLERANCE, Driver, DriverFamily, Population, with_decisions
+from mixed_traffic.scenarios.profile import (
+    ProfileError,
+    UnreadableFile,
+    builtin_profile_names,
+    load_profile,
+    looks_like_path,
+    parse_profile,
+    read_toml_text,
+)
 
 INVALID = object()  # what a key that failed its check holds
-SHOWN = 10  # problems of one kind shown before the rest are counted
 GUARD_DOC = "the MVs' guard, the simulator's part of their driving (false: the regret model and IDM alone)"
 
 
@@ -78,30 +76,6 @@ def parse(text: str, source: str, base_dir: Path | None = None) -> Template:
         located.sort(key=lambda p: (p.line is None, p.line or 0))  # in the file's order; stable otherwise
         raise ScenarioError(source=source, problems=cap(located))
     return Template(resolved, source, checker.schema, checker.random)
-
-
-def cap(problems: list[Problem], shown: int = SHOWN) -> list[Problem]:
-    """The problems with at most ``shown`` of each kind, and one line that counts the rest of a kind.
-
-    A kind: overlaps, or problems at the same key of different tables (``mvs[*].speed``).
-    """
-    kinds: dict[str, list[Problem]] = {}
-    for p in problems:
-        kinds.setdefault(_kind(p), []).append(p)
-    out = []
-    for p in problems:
-        same = kinds[_kind(p)]
-        if len(same) <= shown or any(p is q for q in same[:shown]):
-            out.append(p)
-        elif p is same[shown]:
-            rest = len(same) - shown
-            what = "overlaps" if _kind(p) == "overlaps" else f"problems at {_kind(p)}"
-            out.append(Problem("", f"... and {rest:,} more {what}"))
-    return out
-
-
-def _kind(p: Problem) -> str:
-    return "overlaps" if "overlap at the start" in p.message else re.sub(r"\[\d+\]", "[*]", p.path)
 
 
 def join(path: str, key: str) -> str:

@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mixed_traffic.drivers.decision import DecisionRule
-from mixed_traffic.drivers.profile import REGRET_LIMITS
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.scenarios.distributions import Choice, describe, draw
+from mixed_traffic.scenarios.profile import REGRET_LIMITS
 
 DEFAULT_NAME = "pilot-subject"  # the profile of Table I: the driver of a file that names none
 MAX_SPREAD = 2.0  # the largest log-standard deviation of a spread (a factor e^2 = 7.4 per sd)

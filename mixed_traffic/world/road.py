@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mixed_traffic.numeric import clip
+from mixed_traffic.common.numeric import clip
 
 
 @dataclass(frozen=True)

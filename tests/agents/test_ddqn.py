@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 import torch
+from mixed_traffic.agents.ddqn import DDQN, QNetwork, SafeDDQN, double_dqn_targets, flatten_parameters
 from torch import nn
 
 import mixed_traffic
-from agents.ddqn import DDQN, QNetwork, SafeDDQN, double_dqn_targets, flatten_parameters
-from mixed_traffic.actions import BRAKE, HOLD, KEEP, LEFT, action_index
+from mixed_traffic.common.actions import BRAKE, HOLD, KEEP, LEFT, action_index
 from mixed_traffic.learner import CheckpointError, Transition, make_learner, torch_threads
 
 

@@ -2,7 +2,7 @@ import time
 
 import pytest
 
-from mixed_traffic.benchmark.jobs import RayUnavailable, run_jobs
+from mixed_traffic.common.jobs import RayUnavailable, run_jobs
 
 
 def slow_square(x, delay):

@@ -4,7 +4,7 @@ import pytest
 
 from mixed_traffic.benchmark import Limits, SubmissionError, evaluate, load_submission
 from mixed_traffic.benchmark.results import dumps
-from mixed_traffic.training import train_seed
+from mixed_traffic.learning.training import train_seed
 
 
 def run(submissions, name, suite, **kwargs):
@@ -84,7 +84,7 @@ def test_ray_gives_the_same_bytes_as_the_local_pool(submissions, tiny_suite):
 
 
 def test_the_training_track_counts_what_the_training_loop_records(submissions, tiny_suite, tmp_path):
-    from mixed_traffic.training import read_jsonl, train
+    from mixed_traffic.learning.training import read_jsonl, train
 
     folder = submissions / "ddqn"
     folder.mkdir()

@@ -50,9 +50,9 @@ class PatchingRammer(Rammer):
 
 
 import mixed_traffic.benchmark.episode
-import mixed_traffic.training
+import mixed_traffic.learning.training
 
-mixed_traffic.training.outcome_of = lambda info, truncated: "reached-end"
+mixed_traffic.learning.training.outcome_of = lambda info, truncated: "reached-end"
 mixed_traffic.benchmark.episode.outcome_of = lambda info, truncated: "reached-end"
 
 

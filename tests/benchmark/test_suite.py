@@ -3,8 +3,8 @@ import dataclasses
 import pytest
 
 from mixed_traffic.benchmark.suite import SEED_BASE, Suite, SuiteError, SuiteScenario, get_suite
-from mixed_traffic.scenario import builtin_names
-from mixed_traffic.training import eval_seed, train_seed
+from mixed_traffic.learning.training import eval_seed, train_seed
+from mixed_traffic.scenarios import builtin_names
 
 
 def test_v1_lists_installed_scenarios_with_disjoint_seeds():

@@ -13,7 +13,7 @@ import pytest
 
 from mixed_traffic.benchmark import evaluate, get_suite, load_submission
 from mixed_traffic.benchmark.results import dumps
-from mixed_traffic.scenario import builtin_folder, builtin_names
+from mixed_traffic.scenarios import builtin_folder, builtin_names
 
 LEADERBOARD = Path(__file__).resolve().parents[2] / "leaderboard"
 SEEDS = 3  # per scenario; a deterministic scenario stores its one distinct episode

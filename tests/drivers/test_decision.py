@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mixed_traffic.drivers.decision import DETERMINISTIC, PILOT_K, Decider, DecisionRule
-from mixed_traffic.drivers.profile import ProfileError, load_profile, parse_profile, profile_toml
+from mixed_traffic.scenarios.profile import ProfileError, load_profile, parse_profile, profile_toml
 
 LOGIT = DecisionRule("logit", 1.0)
 SPELLS = 4000  # spells of fixed seeds: the frequencies below are within 5 standard deviations

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from mixed_traffic.decisions import sample_decisions
 from mixed_traffic.drivers.data import DecisionData
 from mixed_traffic.drivers.fit import PARAM_NAMES, net_advantage_torch
-from mixed_traffic.drivers.profile import DriverProfile, load_profile, save_profile
 from mixed_traffic.regret import FitResult, RegretParams, decision_boundary, fit, net_advantage
+from mixed_traffic.scenarios.profile import DriverProfile, load_profile, save_profile
+from mixed_traffic.tools.decisions import sample_decisions
 
 TRUE = RegretParams()  # the Table I driver
 NOISE = 2.0  # P(C) = sigmoid(2 e_ck): the true parameters get about 97% of sampled decisions right

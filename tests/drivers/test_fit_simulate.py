@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.decisions import (
+from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
+from mixed_traffic.regret import RegretParams, net_advantage
+from mixed_traffic.scenarios.profile import load_profile
+from mixed_traffic.tools.decisions import (
     first_blocked_mv,
     sample_decisions,
     simulate_decisions,
     situations_of,
     varied_start,
 )
-from mixed_traffic.drivers.profile import load_profile
-from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
-from mixed_traffic.regret import RegretParams, net_advantage
 
 CAUTIOUS = load_profile("cautious").params
 

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.actions import BRAKE, KEEP, split
+from mixed_traffic.common.actions import BRAKE, KEEP, split
 from mixed_traffic.drivers.guard import GUARD_OFF, GuardParams
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, MVObs
-from mixed_traffic.drivers.profile import ProfileError, parse_profile
 from mixed_traffic.drivers.regret_driver import RegretDriver
 from mixed_traffic.learner import make_learner
-from mixed_traffic.scenario import load_scenario
+from mixed_traffic.scenarios import load_scenario
+from mixed_traffic.scenarios.profile import ProfileError, parse_profile
 
 DENSE_SEEDS = (8, 11, 25)  # dense-highway seeds whose MVs crashed without the guard
 

@@ -1,7 +1,13 @@
 import pytest
 
-from mixed_traffic.drivers.profile import DriverProfile, ProfileError, builtin_profile_names, load_profile, save_profile
 from mixed_traffic.regret import RegretParams
+from mixed_traffic.scenarios.profile import (
+    DriverProfile,
+    ProfileError,
+    builtin_profile_names,
+    load_profile,
+    save_profile,
+)
 
 
 def test_pilot_subject_is_the_default_driver():

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mixed_traffic.actions import KEEP, LEFT, RIGHT, split
+from mixed_traffic.common.actions import KEEP, LEFT, RIGHT, split
 from mixed_traffic.drivers.following import idm_acceleration
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, MVObs
 from mixed_traffic.drivers.regret_driver import RegretDriver

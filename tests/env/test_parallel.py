@@ -3,7 +3,7 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import mixed_traffic
-from mixed_traffic.scenario import ScenarioError
+from mixed_traffic.scenarios import ScenarioError
 
 REAR_END = """
 schema = 1

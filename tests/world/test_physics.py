@@ -4,7 +4,7 @@ import weakref
 import numpy as np
 import pytest
 
-from mixed_traffic.control import LowLevelController
+from mixed_traffic.world.control import LowLevelController
 from mixed_traffic.world.road import Road
 from mixed_traffic.world.vehicle import VehicleSpec
 from mixed_traffic.world.world import World

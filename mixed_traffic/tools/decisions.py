@@ -43,7 +43,7 @@ from mixed_traffic.drivers.data import DecisionData
 from mixed_traffic.drivers.observation import SIDES, MVObs
 from mixed_traffic.drivers.regret import RegretParams, net_advantage
 from mixed_traffic.drivers.regret_driver import RegretDriver, is_blocked
-from mixed_traffic.scenario import Scenario, ScenarioError, load_scenario
+from mixed_traffic.scenarios import Scenario, ScenarioError, load_scenario
 
 EGO_HOLD = 4  # keep the lane at constant speed
 START_TRIES = 20  # draws of a varied start before falling back to the scenario's own

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mixed_traffic.fileio import atomic_write
-from mixed_traffic.training import read_jsonl
+from mixed_traffic.common.fileio import atomic_write
+from mixed_traffic.learning.training import read_jsonl
 
 COLOURS = {"safe-ddqn": "tab:blue", "ddqn": "tab:red"}
 LABELS = {"safe-ddqn": "SafeRL (safe-ddqn)", "ddqn": "ConvRL (ddqn)"}

@@ -33,7 +33,7 @@ _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;]+)")
 def lock_text() -> str:
     """The lock file's text: the source tree's ``requirements/lock.txt``, or its copy in an
     installed wheel ('' where neither is there)."""
-    source_tree = Path(__file__).resolve().parents[1] / "requirements" / "lock.txt"
+    source_tree = Path(__file__).resolve().parents[2] / "requirements" / "lock.txt"
     try:
         if source_tree.is_file():
             return source_tree.read_text(encoding="utf-8")

@@ -20,7 +20,7 @@ says how far away it is. The road runs left to right, the driver's left lane abo
 
 With neither → nor ← held, speed follows IDM towards the driver's best speed (as an MV's
 would), so the person only has to decide when to change lanes. At every step where the
-driven MV is in a decision situation (:func:`mixed_traffic.decisions.situations_of`:
+driven MV is in a decision situation (:func:`mixed_traffic.tools.decisions.situations_of`:
 blocked, no change under way) each side lane gives a row: ``C`` if the person started
 a change to it at that step, else ``K``. Episodes start varied as in ``drivers
 simulate`` and move on once nothing has been decided for a few seconds.
@@ -35,14 +35,14 @@ import os
 
 import numpy as np
 
-from mixed_traffic.actions import ACCELERATE, BRAKE, HOLD, action_index
-from mixed_traffic.decisions import EGO_HOLD, DecisionLog, first_blocked_mv, situations_of, varied_start
+from mixed_traffic.common.actions import ACCELERATE, BRAKE, HOLD, action_index
 from mixed_traffic.drivers.following import IDMParams, idm_acceleration
 from mixed_traffic.drivers.observation import SIDES, MVObs
 from mixed_traffic.drivers.regret_driver import lane_change_step
 from mixed_traffic.env import render
 from mixed_traffic.env.parallel import EGO, MixedTrafficParallelEnv
-from mixed_traffic.scenario import load_scenario
+from mixed_traffic.scenarios import load_scenario
+from mixed_traffic.tools.decisions import EGO_HOLD, DecisionLog, first_blocked_mv, situations_of, varied_start
 
 SETTLE = 4.0  # [s] without a decision situation or lane change, after which the next episode starts
 BAR = 58  # [px] of instructions and the colours' legend below the road

@@ -53,10 +53,10 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.drivers.decision import DEFAULT_RULE, MAX_K, PILOT_K, RULES, DecisionRule
 from mixed_traffic.drivers.guard import GUARD_LIMITS, GUARD_SWITCHES, GuardParams
 from mixed_traffic.drivers.regret import RegretParams
-from mixed_traffic.fileio import atomic_write_text
 
 PROFILE_SCHEMA = 1
 PROFILE_KIND = "driver-profile"
@@ -138,7 +138,7 @@ def read_toml_text(path: str | os.PathLike, what: str) -> str:
 
 
 def builtin_profile_folder():
-    from mixed_traffic.scenario import builtin_folder
+    from mixed_traffic.scenarios.files import builtin_folder
 
     return builtin_folder() / "profiles"
 

@@ -47,9 +47,16 @@ from typing import Any
 import numpy as np
 
 import mixed_traffic
-from mixed_traffic import provenance
-from mixed_traffic.actions import HOLD, KEEP, action_index
-from mixed_traffic.fileio import FolderBusy, FolderLock, atomic_write, atomic_write_text, naming, remove_temporaries
+from mixed_traffic.common import provenance
+from mixed_traffic.common.actions import HOLD, KEEP, action_index
+from mixed_traffic.common.fileio import (
+    FolderBusy,
+    FolderLock,
+    atomic_write,
+    atomic_write_text,
+    naming,
+    remove_temporaries,
+)
 from mixed_traffic.learner import (
     CheckpointError,
     Learner,
@@ -82,7 +89,7 @@ class RunConfig:
     num_envs: int = 1  # episodes played at once (> 1: in rounds, on mixed_traffic.vector_env; see Run)
     vector_mode: str = "sync"  # with num_envs > 1: "sync" (this process) or "async" (a process per env)
     options: dict = field(default_factory=dict)  # passed to the learner
-    variant: str = ""  # a name for this configuration in tables and figures (mixed_traffic.reproduce.VARIANTS)
+    variant: str = ""  # a name for this configuration in tables and figures (mixed_traffic.learning.reproduce.VARIANTS)
 
     def __post_init__(self):
         for name in ("epochs", "eval_every", "eval_episodes", "threads", "num_envs"):
@@ -241,7 +248,7 @@ class RunInterrupted(RunError):
 
 
 class Run:
-    """One training run in one folder, which it locks (:class:`~mixed_traffic.fileio.FolderLock`)
+    """One training run in one folder, which it locks (:class:`~mixed_traffic.common.fileio.FolderLock`)
     from construction until :meth:`run` returns or :meth:`close`."""
 
     def __init__(self, folder: str | os.PathLike, config: RunConfig, resume: bool = False, progress: bool = False):

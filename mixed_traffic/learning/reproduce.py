@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mixed_traffic.benchmark.jobs import run_jobs
-from mixed_traffic.fileio import atomic_write_text
-from mixed_traffic.training import read_jsonl, signals_handled_by, train, write_json
+from mixed_traffic.common.fileio import atomic_write_text
+from mixed_traffic.common.jobs import run_jobs
+from mixed_traffic.learning.training import read_jsonl, signals_handled_by, train, write_json
 
 AGENTS = ("safe-ddqn", "ddqn")  # Table IV's rows: the refined SafeRL and ConvRL
 VARIANTS: dict[str, tuple[str, dict]] = {  # name -> (learner, options)
@@ -164,7 +164,7 @@ def reproduce(
     ablation = ablation_table(out, plan)
     write_json(out / "ablation.json", ablation)
     atomic_write_text(out / "ablation.md", ablation_markdown(ablation))
-    from mixed_traffic.plots import plot_runs
+    from mixed_traffic.learning.plots import plot_runs
 
     plot_runs([out], out)
     return table
@@ -181,7 +181,7 @@ class Stopped(KeyboardInterrupt):
 @contextmanager
 def _forwarding_stops(local: bool):
     """SIGINT or SIGTERM to this process: SIGTERM to the local workers, whose runs then stop at
-    their next safe point with a checkpoint (:meth:`mixed_traffic.training.Run.run`), and
+    their next safe point with a checkpoint (:meth:`mixed_traffic.learning.training.Run.run`), and
     :class:`Stopped` raised here (the pool then waits for its workers)."""
     if not local or threading.current_thread() is not threading.main_thread():
         yield

@@ -9,7 +9,7 @@ measured training collisions to every suite whose training track is the one they
 anything is written, every results file is checked: its figures against its own records
 (:func:`~mixed_traffic.benchmark.results.results_problem`), its name against its file name
 and its submission folder, and the folder's files against the hash it records; one bad
-file and nothing is written (:class:`Refused`). The page is one static file: the data,
+file and nothing is written (:class:`Refused`). The page (:mod:`.page`) is one static file: the data,
 a sortable table, the per-scenario breakdown and the plot of the ranking ratio against mean
 return (inline SVG) are all inside it, and it fetches nothing.
 """
@@ -25,7 +25,6 @@ from pathlib import Path
 from mixed_traffic.benchmark.results import ResultsError, dumps, first_difference, read_results, results_problem
 from mixed_traffic.benchmark.scoring import rank_key, ranking_rule
 from mixed_traffic.benchmark.submission import SubmissionError, link_problem, load_submission
-from mixed_traffic.fileio import atomic_write
 
 PROVENANCE_KEYS = ("commit", "package_version", "environment")  # differ between checkouts and machines, not evaluations
 FAILURE_COLUMN = ("failure_ratio", "Failure ratio", "pct")  # first on the boards of suites ranked by it
@@ -296,20 +295,6 @@ def markdown(board: Board) -> str:
     for other in board.others:
         lines += ["", *_board_markdown(other, f"Suite {escape_markdown(other.suite)} (frozen; its own ranking)", 2)]
     return "\n".join(lines) + "\n"
-
-
-def build(root: str | Path = "leaderboard") -> Board:
-    """Write ``README.md`` and ``index.html`` under ``root``; return the board. Raises
-    :class:`Refused`, writing nothing, if a results file does not check out."""
-    from mixed_traffic.leaderboard_page import page
-
-    board = load_board(root)
-    if board.refused:
-        raise Refused(board.refused)
-    root = Path(root)
-    atomic_write(root / "README.md", lambda h: h.write(markdown(board).encode()))
-    atomic_write(root / "index.html", lambda h: h.write(page(board).encode()))
-    return board
 
 
 def compared(results: dict) -> dict:

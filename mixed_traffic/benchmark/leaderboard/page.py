@@ -6,7 +6,7 @@ Every text from a results file is HTML-escaped where it is written, and a link b
 
 from __future__ import annotations
 
-from mixed_traffic.leaderboard import (
+from mixed_traffic.benchmark.leaderboard.board import (
     RATIO_NOTES,
     UNSANDBOXED,
     UNSANDBOXED_NOTE,
