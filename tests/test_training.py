@@ -197,8 +197,20 @@ def test_reproduce_writes_the_table_and_both_figures(tmp_path, short):
         assert len(row["collisions_per_seed"]) == 2
         summaries = [json.loads((tmp_path / agent / f"seed-{s}" / "summary.json").read_text()) for s in (0, 1)]
         assert row["collisions_per_seed"] == [s["training_collisions"] for s in summaries]
-    assert table["agents"]["ddqn"]["paper_ratio"] == 0.086
-    for name in ("fig5_training_return.png", "fig6_eval_return.png", "table4.md", "table4.json", "ablation.md"):
+        records = [read_jsonl(tmp_path / agent / f"seed-{s}" / "epochs.jsonl") for s in (0, 1)]
+        assert row["off_roads_per_seed"] == [sum(r["off_road"] for r in rs) for rs in records]
+        assert row["crashes_per_seed"] == [sum(r["collision"] or r["off_road"] for r in rs) for rs in records]
+    assert table["agents"]["ddqn"]["paper_ratio"] == 0.086 and table["compared_with_paper"] == "collision_ratio"
+    assert "crash ratio" in (tmp_path / "table4.md").read_text()
+    names = (
+        "fig5_training_return.png",
+        "fig6_eval_return.png",
+        "table4.md",
+        "table4.json",
+        "ablation.md",
+        "ablation.png",
+    )
+    for name in names:
         assert (tmp_path / name).stat().st_size > 0
     # the ablation: a row per prediction mode, the paper-faithful SafeRL and ConvRL, from each run's records
     ablation = json.loads((tmp_path / "ablation.json").read_text())["variants"]

@@ -107,6 +107,41 @@ def plot_runs(folders, out_dir: str | os.PathLike) -> list[Path]:
     return written
 
 
+def plot_ablation(table: dict, out_dir: str | os.PathLike) -> Path:
+    """Write ``ablation.png`` into ``out_dir``: per variant of an ablation table
+    (:func:`mixed_traffic.learning.reproduce.ablation_table`), the share of its training epochs that
+    ended in a vehicle collision and off the road, each seed a dot over the bars of the mean."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    variants = list(table["variants"])
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.3 * len(variants)), 4))
+    width = 0.38
+    for offset, key, label, colour in (
+        (-1, "collisions", "vehicle collisions", "#c0392b"),
+        (1, "off_roads", "off-road", "#7f8c8d"),
+    ):
+        for k, variant in enumerate(variants):
+            per_seed = [
+                100.0 * r[key] / r["epochs"] if r["epochs"] else 0.0 for r in table["variants"][variant]["per_seed"]
+            ]
+            x = k + offset * width / 2
+            ax.bar(x, np.mean(per_seed) if per_seed else 0.0, width, color=colour, label=label if k == 0 else None)
+            ax.plot([x] * len(per_seed), per_seed, "o", color="black", markersize=3)
+    ax.set_xticks(range(len(variants)), [LABELS.get(v, v) for v in variants], rotation=20, ha="right")
+    ax.set(
+        ylabel="training epochs [%]",
+        title=f"How training epochs ended: {table['scenario']}, {table['epochs']} epochs, seeds {table['seeds']}",
+    )
+    ax.legend()
+    ax.grid(alpha=0.3, axis="y")
+    path = _save(fig, Path(out_dir) / "ablation.png")
+    plt.close(fig)
+    return path
+
+
 def _band(ax, x, curves: np.ndarray, agent: str, seeds: int, marker=None) -> None:
     colour = COLOURS.get(agent)
     label = f"{LABELS.get(agent, agent)}, {seeds} seed{'s' if seeds != 1 else ''}"

@@ -158,15 +158,16 @@ def reproduce(
         if bar is not None:
             bar.close()
     summaries = dict(zip(jobs, results, strict=True))
-    table = table_iv(summaries, plan)
+    table = table_iv(summaries, plan, out)
     write_json(out / "table4.json", table)
     atomic_write_text(out / "table4.md", table_markdown(table))
     ablation = ablation_table(out, plan)
     write_json(out / "ablation.json", ablation)
     atomic_write_text(out / "ablation.md", ablation_markdown(ablation))
-    from mixed_traffic.learning.plots import plot_runs
+    from mixed_traffic.learning.plots import plot_ablation, plot_runs
 
     plot_runs([out], out)
+    plot_ablation(ablation, out)
     return table
 
 
@@ -221,17 +222,42 @@ class _ProgressBar:
         self.bar.close()
 
 
-def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan) -> dict:
-    """Collision counts and ratios per agent (mean, min, max over seeds), beside the paper's."""
-    table = {"epochs": plan.epochs, "seeds": list(plan.seeds), "scenario": plan.scenario, "agents": {}}
+COMPARED_WITH_PAPER = (
+    "The paper's ratio counts the training epochs that ended in a collision with a vehicle (its road has "
+    "no wall at the lane line: an epoch ends on a collision or at the road's end), so it compares with "
+    "the vehicle-collision ratio, and best on paper-two-lane-shoulder, where leaving the lanes ends an "
+    "epoch only at the edge 2.5 m further out. A crash is either ending."
+)
+
+
+def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan, out: str | os.PathLike | None = None) -> dict:
+    """Training collisions with vehicles, off-road ends and crashes (either) per agent, as
+    counts and ratios (mean, min, max over seeds), beside the paper's figures. The off-road
+    and crash counts come from the runs' records in ``out`` where given."""
+    table = {
+        "epochs": plan.epochs,
+        "seeds": list(plan.seeds),
+        "scenario": plan.scenario,
+        "compared_with_paper": "collision_ratio",
+        "agents": {},
+    }
     for agent in AGENTS:
-        runs = [summaries[(agent, s)] for s in plan.seeds if (agent, s) in summaries]
+        seeds = [s for s in plan.seeds if (agent, s) in summaries]
+        runs = [summaries[(agent, s)] for s in seeds]
         if not runs:
             continue
         collisions = np.array([r["training_collisions"] for r in runs], dtype=float)
         ratios = np.array([r["collision_ratio"] for r in runs], dtype=float)
         off_road = np.array([r.get("off_road_ratio", 0.0) for r in runs], dtype=float)
         final = np.array([r["final_eval_return"] for r in runs], dtype=float)
+        if out is not None:
+            figures = [run_figures(run_folder(Path(out), agent, s)) for s in seeds]
+            off_roads = [f["off_roads"] for f in figures]
+            crashes = [f["crashes"] for f in figures]
+        else:  # from the summaries: an epoch ends on one of the two
+            off_roads = [int(r.get("training_off_roads", 0)) for r in runs]
+            crashes = [int(r["training_collisions"]) + n for r, n in zip(runs, off_roads, strict=True)]
+        crash_ratio = np.array([c / r["epochs"] if r["epochs"] else 0.0 for c, r in zip(crashes, runs, strict=True)])
         table["agents"][agent] = {
             "paper_collisions": PAPER_TABLE_IV[agent]["collisions"],
             "paper_ratio": PAPER_TABLE_IV[agent]["ratio"],
@@ -241,6 +267,9 @@ def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan) -> dict:
             "collision_ratio_min": float(ratios.min()),
             "collision_ratio_max": float(ratios.max()),
             "off_road_ratio_mean": float(off_road.mean()),
+            "off_roads_per_seed": off_roads,
+            "crashes_per_seed": crashes,
+            "crash_ratio_mean": float(crash_ratio.mean()),
             "final_eval_return_mean": float(final.mean()),
             "final_eval_return_per_seed": final.tolist(),
             "wall_seconds_per_seed": [r["wall_seconds"] for r in runs],
@@ -251,20 +280,23 @@ def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan) -> dict:
 
 def table_markdown(table: dict) -> str:
     lines = [
-        f"Training collisions over {table['epochs']} epochs on {table['scenario']}, seeds {table['seeds']}.",
+        f"Training epochs that ended in a collision with a vehicle, off the road, or either (a crash), over "
+        f"{table['epochs']} epochs on {table['scenario']}, seeds {table['seeds']}.",
         "",
-        "| agent | paper: collisions | paper: ratio | ours: collisions per seed | ours: ratio, mean (min-max) "
-        "| ours: off-road ratio | final eval return |",
-        "|---|---|---|---|---|---|---|",
+        "| agent | paper: collisions | paper: ratio | ours: vehicle collisions per seed "
+        "| ours: vehicle-collision ratio, mean (min-max) | ours: off-road ratio | ours: crash ratio "
+        "| final eval return |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for agent, row in table["agents"].items():
+        crash = row.get("crash_ratio_mean")
         lines.append(
             f"| {agent} | {row['paper_collisions']} | {row['paper_ratio']:.1%} | "
             f"{', '.join(map(str, row['collisions_per_seed']))} | {row['collision_ratio_mean']:.1%} "
             f"({row['collision_ratio_min']:.1%}-{row['collision_ratio_max']:.1%}) | {row['off_road_ratio_mean']:.1%} | "
-            f"{row['final_eval_return_mean']:.1f} |"
+            f"{'n/a' if crash is None else f'{crash:.1%}'} | {row['final_eval_return_mean']:.1f} |"
         )
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n\n" + COMPARED_WITH_PAPER + "\n"
 
 
 def run_figures(folder: Path) -> dict:
@@ -286,7 +318,13 @@ def run_figures(folder: Path) -> dict:
 
 def ablation_table(out: Path, plan: Plan) -> dict:
     """A row per variant of ``plan``: each seed's figures (:func:`run_figures`) and their sums."""
-    table = {"epochs": plan.epochs, "seeds": list(plan.seeds), "scenario": plan.scenario, "variants": {}}
+    table = {
+        "epochs": plan.epochs,
+        "seeds": list(plan.seeds),
+        "scenario": plan.scenario,
+        "eval_episodes": plan.eval_episodes,
+        "variants": {},
+    }
     for variant in plan.variants:
         agent, options = VARIANTS[variant]
         per_seed = [run_figures(run_folder(out, variant, s)) for s in plan.seeds]
@@ -306,8 +344,9 @@ def ablation_table(out: Path, plan: Plan) -> dict:
 def ablation_markdown(table: dict) -> str:
     lines = [
         f"The supervisor's ablation over {table['epochs']} epochs on {table['scenario']}, seeds {table['seeds']}: "
-        "training epochs that ended in a vehicle collision, off the road, or either (a crash), per seed; "
-        "the final evaluation's collision ratio and return.",
+        "training epochs that ended in a vehicle collision, off the road, or either (a crash), in all and per seed; "
+        "the final greedy evaluation's collision ratio and return "
+        f"({table.get('eval_episodes', '?')} episodes a seed).",
         "",
         "| variant | vehicle collisions | off-road | crashes | interventions / epoch | deployment: collision ratio "
         "| deployment: return |",
