@@ -13,6 +13,7 @@ nav:
   - Scenarios: scenarios.md
   - Drivers and fitting: drivers.md
   - Baselines and results: baselines.md
+  - "The paper's claim, measured": results.md
   - Training runs: training.md
   - The benchmark: benchmark.md
   - Reproducibility: reproducibility.md
