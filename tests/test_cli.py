@@ -2,6 +2,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 from mixed_traffic.cli import main
 
@@ -40,4 +41,12 @@ def test_wheel_ships_the_builtin_scenarios(tmp_path):
     (wheel,) = tmp_path.glob("mixed_traffic-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "mixed_traffic/_scenarios/paper-two-lane.toml" in names
-    assert "agents/__init__.py" in names
+    # every module of the package, the baselines under the package's own name and nothing else at the top
+    root = Path(__file__).resolve().parents[1]
+    modules = {p.relative_to(root).as_posix() for p in (root / "mixed_traffic").rglob("*.py")}
+    modules |= {f"mixed_traffic/agents/{p.name}" for p in (root / "agents").glob("*.py")}
+    assert modules <= set(names), sorted(modules - set(names))
+    assert {name.split("/")[0] for name in names if "/" in name} <= {
+        "mixed_traffic",
+        *{n.split("/")[0] for n in names if ".dist-info/" in n},
+    }
