@@ -101,8 +101,9 @@ def imports_of(module: str, path: Path, known, at_import: bool = False) -> set[s
     return found
 
 
-GRAPH = {name: imports_of(name, path, modules()) for name, path in modules().items()}
-AT_IMPORT = {name: imports_of(name, path, modules(), at_import=True) for name, path in modules().items()}
+MODULES = modules()
+GRAPH = {name: imports_of(name, path, MODULES) for name, path in MODULES.items()}
+AT_IMPORT = {name: imports_of(name, path, MODULES, at_import=True) for name, path in MODULES.items()}
 
 
 def test_the_documented_rule_names_only_layers_and_each_top_level_module_where_it_lives():

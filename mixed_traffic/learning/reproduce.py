@@ -230,10 +230,10 @@ COMPARED_WITH_PAPER = (
 )
 
 
-def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan, out: str | os.PathLike | None = None) -> dict:
+def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan, out: str | os.PathLike) -> dict:
     """Training collisions with vehicles, off-road ends and crashes (either) per agent, as
-    counts and ratios (mean, min, max over seeds), beside the paper's figures. The off-road
-    and crash counts come from the runs' records in ``out`` where given."""
+    counts and ratios (mean, min, max over seeds), beside the paper's figures; the off-road
+    and crash counts from the records of the runs in ``out``."""
     table = {
         "epochs": plan.epochs,
         "seeds": list(plan.seeds),
@@ -250,14 +250,10 @@ def table_iv(summaries: dict[tuple[str, int], dict], plan: Plan, out: str | os.P
         ratios = np.array([r["collision_ratio"] for r in runs], dtype=float)
         off_road = np.array([r.get("off_road_ratio", 0.0) for r in runs], dtype=float)
         final = np.array([r["final_eval_return"] for r in runs], dtype=float)
-        if out is not None:
-            figures = [run_figures(run_folder(Path(out), agent, s)) for s in seeds]
-            off_roads = [f["off_roads"] for f in figures]
-            crashes = [f["crashes"] for f in figures]
-        else:  # from the summaries: an epoch ends on one of the two
-            off_roads = [int(r.get("training_off_roads", 0)) for r in runs]
-            crashes = [int(r["training_collisions"]) + n for r, n in zip(runs, off_roads, strict=True)]
-        crash_ratio = np.array([c / r["epochs"] if r["epochs"] else 0.0 for c, r in zip(crashes, runs, strict=True)])
+        figures = [run_figures(run_folder(Path(out), agent, s)) for s in seeds]
+        off_roads = [f["off_roads"] for f in figures]
+        crashes = [f["crashes"] for f in figures]
+        crash_ratio = np.array([f["crashes"] / f["epochs"] if f["epochs"] else 0.0 for f in figures])
         table["agents"][agent] = {
             "paper_collisions": PAPER_TABLE_IV[agent]["collisions"],
             "paper_ratio": PAPER_TABLE_IV[agent]["ratio"],
@@ -289,12 +285,11 @@ def table_markdown(table: dict) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for agent, row in table["agents"].items():
-        crash = row.get("crash_ratio_mean")
         lines.append(
             f"| {agent} | {row['paper_collisions']} | {row['paper_ratio']:.1%} | "
             f"{', '.join(map(str, row['collisions_per_seed']))} | {row['collision_ratio_mean']:.1%} "
             f"({row['collision_ratio_min']:.1%}-{row['collision_ratio_max']:.1%}) | {row['off_road_ratio_mean']:.1%} | "
-            f"{'n/a' if crash is None else f'{crash:.1%}'} | {row['final_eval_return_mean']:.1f} |"
+            f"{row['crash_ratio_mean']:.1%} | {row['final_eval_return_mean']:.1f} |"
         )
     return "\n".join(lines) + "\n\n" + COMPARED_WITH_PAPER + "\n"
 
@@ -346,7 +341,7 @@ def ablation_markdown(table: dict) -> str:
         f"The supervisor's ablation over {table['epochs']} epochs on {table['scenario']}, seeds {table['seeds']}: "
         "training epochs that ended in a vehicle collision, off the road, or either (a crash), in all and per seed; "
         "the final greedy evaluation's collision ratio and return "
-        f"({table.get('eval_episodes', '?')} episodes a seed).",
+        f"({table['eval_episodes']} episodes a seed).",
         "",
         "| variant | vehicle collisions | off-road | crashes | interventions / epoch | deployment: collision ratio "
         "| deployment: return |",

@@ -57,6 +57,7 @@ from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.drivers.decision import DEFAULT_RULE, MAX_K, PILOT_K, RULES, DecisionRule
 from mixed_traffic.drivers.guard import GUARD_LIMITS, GUARD_SWITCHES, GuardParams
 from mixed_traffic.drivers.regret import RegretParams
+from mixed_traffic.scenarios.files import builtin_folder
 
 PROFILE_SCHEMA = 1
 PROFILE_KIND = "driver-profile"
@@ -138,8 +139,6 @@ def read_toml_text(path: str | os.PathLike, what: str) -> str:
 
 
 def builtin_profile_folder():
-    from mixed_traffic.scenarios.files import builtin_folder
-
     return builtin_folder() / "profiles"
 
 
