@@ -67,3 +67,36 @@ def test_build_survives_an_unreadable_results_file(tmp_path):
     board = build(tmp_path)
     assert [e.name for e in board.entries] == ["careful"] and "broken.json" in board.skipped[0]
     json.loads(json.dumps(board.skipped))
+
+
+def test_the_board_shows_each_checkpoint_of_a_submission_that_plays_several(tmp_path):
+    from leaderboard_fixtures import fake_results
+
+    from mixed_traffic.benchmark.results import write_results
+    from mixed_traffic.benchmark.scoring import score_per_checkpoint
+    from mixed_traffic.benchmark.submission import files_sha256
+
+    folder = tmp_path / "submissions" / "seeds"
+    folder.mkdir(parents=True)
+    (folder / "submission.toml").write_text(
+        'name = "seeds"\n[agent]\nlearner = "ddqn"\ncheckpoint = ["seed-0.pt", "seed-1.pt"]\n'
+    )
+    for name in ("seed-0.pt", "seed-1.pt"):
+        (folder / name).write_bytes(name.encode())
+    results = fake_results("seeds", 1, 200.0, sha=files_sha256(folder), suite="v2")
+    results["submission"]["agent"] = {
+        "learner": "ddqn",
+        "checkpoint": ["seed-0.pt", "seed-1.pt"],
+        "checkpoint_sha256": ["0" * 64, "1" * 64],
+    }
+    results["per_checkpoint"] = score_per_checkpoint(results["scenarios"], ["seed-0.pt", "seed-1.pt"])
+    write_results(tmp_path / "results" / "seeds.v2.json", results)
+    assert main(["leaderboard", "build", "--root", str(tmp_path)]) == 0
+    readme = (tmp_path / "README.md").read_text()
+    rows = [line.split(" | ") for line in readme.splitlines() if line.startswith("| seeds | seed-")]
+    assert [row[1] for row in rows] == ["seed-0.pt", "seed-1.pt"]
+    assert sum(int(row[2]) for row in rows) == results["overall"]["episodes"]
+    assert 'class="sortable checkpoints"' in (tmp_path / "index.html").read_text()
+    results["per_checkpoint"]["seed-1.pt"]["mean_return"] += 1.0  # a forged figure keeps the board from building
+    write_results(tmp_path / "results" / "seeds.v2.json", results)
+    assert main(["leaderboard", "build", "--root", str(tmp_path)]) == 2

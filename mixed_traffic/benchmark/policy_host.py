@@ -112,10 +112,13 @@ class Host:
         length, lanes, width, shoulder, ends = episode["road"]
         self.road = Road(length, lanes, width, shoulder, tuple(LaneEnd(lane, x) for lane, x in ends))
         self.last = None
+        checkpoint = self.agent.get("checkpoint")
         if episode["epoch"] is not None:
             self.learner.begin_epoch(episode["epoch"])
-        elif self.agent.get("checkpoint"):
-            self.learner.load(os.path.join(self.folder, self.agent["checkpoint"]))
+        elif isinstance(checkpoint, list):  # several, played in turn: the harness says which
+            self.learner.load(os.path.join(self.folder, checkpoint[episode["checkpoint"]]))
+        elif checkpoint:
+            self.learner.load(os.path.join(self.folder, checkpoint))
 
     def _act(self, body) -> int:
         from mixed_traffic.benchmark.episode import checked_action

@@ -8,8 +8,8 @@ Harness to policy (the first byte names the request):
 
 | request | body | the policy replies |
 |---|---|---|
-| ``T`` task | JSON: the agent (learner or entry point, checkpoint, options), scenario, seed | ``{"ok": null}`` |
-| ``E`` episode | JSON: the road of this episode, ``explore``, the training epoch or null | ``{"ok": null}`` |
+| ``T`` task | JSON: the agent (learner or entry point, checkpoint(s), options), scenario, seed | ``{"ok": null}`` |
+| ``E`` episode | JSON: the road, the training epoch or null, the checkpoint's index (several) | ``{"ok": null}`` |
 | ``A`` act | binary, :func:`encode_act` | ``{"action": N}`` |
 | ``F`` finish | binary: the episode's last reward, termination and observation (training only) | ``{"ok": null}`` |
 | ``Q`` quit | nothing | nothing |

@@ -184,11 +184,18 @@ def _is_sha256(v) -> bool:
     return isinstance(v, str) and SHA256.fullmatch(v) is not None
 
 
+def _is_names(v) -> bool:  # several checkpoints
+    return _is_str_list(v) and len(v) >= 2 and len(set(v)) == len(v)
+
+
 AGENT_TYPES = {
     "learner": (_is_str, "a string"),
     "entry_point": (_is_str, "a string"),
-    "checkpoint": (_is_str, "a string"),
-    "checkpoint_sha256": (_is_sha256, "64 hex digits"),
+    "checkpoint": (lambda v: _is_str(v) or _is_names(v), "a string or a list of 2 or more distinct strings"),
+    "checkpoint_sha256": (
+        lambda v: _is_sha256(v) or (isinstance(v, list) and all(map(_is_sha256, v))),
+        "64 hex digits, or a list of them",
+    ),
     "options": (lambda v: isinstance(v, dict), "an object"),
 }
 
@@ -212,6 +219,16 @@ def _submission(value) -> None:
         _need(key in AGENT_TYPES, f"submission.agent.{key}", f"one of {', '.join(AGENT_TYPES)}")
         check, what = AGENT_TYPES[key]
         _need(check(v), f"submission.agent.{key}", what, v)
+    names, hashes = agent.get("checkpoint"), agent.get("checkpoint_sha256")
+    one = names is None or isinstance(names, str)
+    fits = hashes is None if names is None else (isinstance(hashes, str) if one else len(hashes or "") == len(names))
+    _need(fits, "submission.agent.checkpoint_sha256", "one hash per checkpoint", hashes)
+
+
+def checkpoint_names(data: dict) -> list[str]:
+    """The checkpoints a results file's submission plays in turn (empty unless it has several)."""
+    names = data["submission"]["agent"].get("checkpoint")
+    return names if isinstance(names, list) else []
 
 
 def _records(value, where: str) -> list[dict]:
@@ -347,7 +364,7 @@ def _training_body(data, suite, episodes: int | None) -> None:
 
 def results_problem(data) -> str | None:
     """Why the results ``data`` are not what the harness would have written, or None."""
-    from mixed_traffic.benchmark.scoring import score_overall
+    from mixed_traffic.benchmark.scoring import score_overall, score_per_checkpoint
     from mixed_traffic.benchmark.suite import SUITES
 
     try:
@@ -379,6 +396,12 @@ def results_problem(data) -> str | None:
         overall = data.get("overall")
         _need(isinstance(overall, dict), "overall", "an object", overall)
         _same(overall, score_overall(data["scenarios"]), "overall")
+        several = checkpoint_names(data) if data["track"] == "deployment" else []
+        if several:
+            _need("per_checkpoint" in data, "per_checkpoint", "present where the submission plays several")
+            _same(data["per_checkpoint"], score_per_checkpoint(data["scenarios"], several), "per_checkpoint")
+        else:
+            _need("per_checkpoint" not in data, "per_checkpoint", "absent unless a submission plays several")
     except _Bad as bad:
         return str(bad)
     return None

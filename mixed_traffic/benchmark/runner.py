@@ -19,7 +19,7 @@ from pathlib import Path
 
 import mixed_traffic
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
-from mixed_traffic.benchmark.scoring import score_overall, score_scenario
+from mixed_traffic.benchmark.scoring import score_overall, score_per_checkpoint, score_scenario
 from mixed_traffic.benchmark.stats import wilson
 from mixed_traffic.benchmark.submission import Submission, SubmissionError
 from mixed_traffic.benchmark.suite import Suite, SuiteError
@@ -115,6 +115,8 @@ def evaluate(
             body = _deployment(executor, suite, scenarios, episodes, progress)
         else:
             body = _training(executor, suite, episodes, progress)
+    if track == "deployment" and len(submission.checkpoints) > 1:  # played in turn: each one's figures too
+        body["per_checkpoint"] = score_per_checkpoint(body["scenarios"], list(submission.checkpoints))
     full = not scenarios and episodes is None
     results = {
         "format": RESULTS_FORMAT,

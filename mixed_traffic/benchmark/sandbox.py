@@ -53,7 +53,7 @@ from typing import Any
 
 import mixed_traffic
 from mixed_traffic.benchmark import protocol
-from mixed_traffic.benchmark.submission import HASH_SKIPPED, Submission, SubmissionError
+from mixed_traffic.benchmark.submission import HASH_SKIPPED, Submission, SubmissionError, checkpoint_index
 
 # The policy host, from the very source tree this harness runs (not whichever one sys.path would find)
 _HOST = "import sys; sys.path.insert(0, {root!r}); from mixed_traffic.benchmark.policy_host import main; main()"
@@ -539,7 +539,8 @@ class RemotePolicy:
 
     def start_task(self, submission: Submission, scenario: str, seed: int) -> None:
         agent: dict[str, Any] = {"learner": submission.learner, "entry_point": submission.entry_point}
-        agent.update(checkpoint=submission.checkpoint, options=submission.options)
+        checkpoint = list(submission.checkpoints) if len(submission.checkpoints) > 1 else submission.checkpoint
+        agent.update(checkpoint=checkpoint, options=submission.options)
         try:
             message = protocol.json_request(b"T", {"agent": agent, "scenario": scenario, "seed": seed})
         except (TypeError, ValueError):
@@ -548,9 +549,13 @@ class RemotePolicy:
             ) from None
         self.process.request(message, "ok")
 
-    def begin(self, road, epoch: int | None) -> None:
+    def begin(self, road, epoch: int | None, checkpoint: int | None = None) -> None:
+        """A new episode on ``road``: epoch ``epoch`` of the training track, or (None) a greedy
+        one, played by the submission's checkpoint number ``checkpoint`` where it has several."""
         ends = [[end.lane, end.x] for end in road.lane_ends]
         data = {"road": [road.length, road.n_lanes, road.lane_width, road.shoulder, ends], "epoch": epoch}
+        if checkpoint is not None:
+            data["checkpoint"] = checkpoint
         self.pending = None
         self.process.request(protocol.json_request(b"E", data), "ok")
 
@@ -577,7 +582,8 @@ def run_task(submission: Submission, task: Task, process: PolicyProcess):
     """Yield the task's episode records: the env here, the policy in ``process``.
 
     Deployment: one learner per task, seeded with the task's first seed, its checkpoint
-    reloaded before every episode. Training: one learner over all the task's epochs.
+    reloaded before every episode (of several, the one :func:`checkpoint_index` gives the
+    episode's seed). Training: one learner over all the task's epochs.
     """
     import mixed_traffic
     from mixed_traffic.benchmark.episode import evaluate_episode
@@ -586,6 +592,7 @@ def run_task(submission: Submission, task: Task, process: PolicyProcess):
     env = mixed_traffic.ego_env(task.scenario)
     policy = RemotePolicy(process)
     training = task.training_seed is not None
+    count = len(submission.checkpoints)
     process.start_episode()  # the first episode's clock runs from the learner's construction
     policy.start_task(submission, task.scenario, task.training_seed if training else task.seeds[0])
     for epoch, seed in enumerate(task.seeds):
@@ -594,8 +601,10 @@ def run_task(submission: Submission, task: Task, process: PolicyProcess):
         if training:
             assert seed == train_seed(task.training_seed, epoch)
 
-        def begin(snapshot, epoch=epoch):
-            policy.begin(snapshot.road, epoch if training else None)
+        checkpoint = None if training or count < 2 else checkpoint_index(seed, count)
+
+        def begin(snapshot, epoch=epoch, checkpoint=checkpoint):
+            policy.begin(snapshot.road, epoch if training else None, checkpoint)
 
         record = evaluate_episode(env, policy, seed, explore=training, begin=begin)
         if training:

@@ -122,6 +122,32 @@ def score_overall(scenarios: dict[str, dict]) -> dict:
     return overall
 
 
+def score_per_checkpoint(scenarios: dict[str, dict], checkpoints: list[str]) -> dict[str, dict]:
+    """A submission with several checkpoints: per checkpoint, the overall figures of the
+    episodes it played (env seed ``s``: checkpoint ``s mod n``,
+    :func:`~mixed_traffic.benchmark.submission.checkpoint_index`). A fixed scenario scored
+    as one distinct episode counts that episode for each: its probe, which spans every
+    checkpoint, gave the very same episode every time."""
+    from mixed_traffic.benchmark.submission import checkpoint_index
+
+    rows = {}
+    for name, scored in scenarios.items():
+        columns = scored["episode_records"]
+        rows[name] = [dict(zip(columns, row, strict=True)) for row in zip(*columns.values(), strict=True)]
+    per_checkpoint = {}
+    for k, checkpoint in enumerate(checkpoints):
+        own = {}
+        for name, scored in scenarios.items():
+            mine = rows[name]
+            if not scored["deterministic"]:
+                mine = [r for r in mine if checkpoint_index(r["seed"], len(checkpoints)) == k]
+            if mine:
+                failures = "failure_ratio" in scored
+                own[name] = score_scenario(mine, len(mine), scored["deterministic"], failures=failures)
+        per_checkpoint[checkpoint] = score_overall(own) if own else {"scenarios": 0, "episodes": 0}
+    return per_checkpoint
+
+
 def ranking_metric(results: dict) -> str:
     """The overall figure that ranks ``results``: ``failure_ratio`` where they carry it, else
     ``collision_ratio`` (suite v1)."""

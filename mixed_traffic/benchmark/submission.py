@@ -8,7 +8,8 @@ link = "https://example.org/paper"
 
 [agent]
 learner = "safe-ddqn"            # a registered learner (mixed_traffic.learners entry point) ...
-checkpoint = "model.pt"          # ... with its weights, a file in this folder (optional)
+checkpoint = "model.pt"          # ... with its weights, a file in this folder (optional),
+# checkpoint = ["seed-0.pt", "seed-1.pt", "seed-2.pt"]  # ... or several, played in turn
 options = { }                    # keyword arguments for the learner's constructor
 # entry_point = "my_agent:MyLearner"   # ... or a Learner subclass in a module of this folder
 ```
@@ -18,6 +19,11 @@ weights are loaded in a sandboxed worker (:mod:`mixed_traffic.benchmark.sandbox`
 never in the harness's process. A submission's name is its folder's name (ASCII letters,
 digits and ``-``), and :func:`files_sha256` fingerprints the folder's files as loaded, so
 results files can be checked against the folder they came from.
+
+Several checkpoints (one per training seed, say) make one submission scored over all of
+them: the episode of env seed ``s`` is played by checkpoint ``s mod n``
+(:func:`checkpoint_index`), and the results give the figures of each beside the overall
+ones (``per_checkpoint``).
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ ENTRY_POINT = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9-]{0,63}")  # ASCII only: no look-alike letters, no paths
 NAME_RULE = "1 to 64 ASCII letters, digits or '-', starting with a letter or digit"
 LINK_SCHEMES = ("http", "https")
+MAX_CHECKPOINTS = 10  # at most the suites' probe: a fixed scenario's probe plays every checkpoint
 HASH_SKIPPED = ("__pycache__",)  # folders Python writes beside imported modules (a module.pyc elsewhere counts)
 
 
@@ -53,20 +60,30 @@ class Submission:
     link: str
     learner: str | None  # a registered learner's name, or None with an entry point
     entry_point: str | None  # "module:Class" in the folder
-    checkpoint: str | None  # file name inside the folder
+    checkpoint: str | tuple[str, ...] | None  # file name inside the folder, or several played in turn
     options: dict = field(default_factory=dict)
     files_sha256: str = ""  # :func:`files_sha256` of the folder when it was loaded
 
     @property
+    def checkpoints(self) -> tuple[str, ...]:
+        """The checkpoint file names: none, one, or several played in turn."""
+        if not self.checkpoint:
+            return ()
+        return (self.checkpoint,) if isinstance(self.checkpoint, str) else tuple(self.checkpoint)
+
+    @property
     def checkpoint_path(self) -> Path | None:
-        return Path(self.folder) / self.checkpoint if self.checkpoint else None
+        """The one checkpoint's path (None without one, or with several)."""
+        return Path(self.folder) / self.checkpoint if isinstance(self.checkpoint, str) and self.checkpoint else None
 
     def describe(self) -> dict[str, Any]:
         """What results files record about the submission (no absolute paths)."""
         agent: dict[str, Any] = {"learner": self.learner} if self.learner else {"entry_point": self.entry_point}
         if self.checkpoint:
-            agent["checkpoint"] = self.checkpoint
-            agent["checkpoint_sha256"] = hashlib.sha256(self.checkpoint_path.read_bytes()).hexdigest()
+            hashes = [hashlib.sha256((Path(self.folder) / name).read_bytes()).hexdigest() for name in self.checkpoints]
+            several = not isinstance(self.checkpoint, str)
+            agent["checkpoint"] = list(self.checkpoints) if several else self.checkpoint
+            agent["checkpoint_sha256"] = hashes if several else hashes[0]
         if self.options:
             agent["options"] = self.options
         return {
@@ -77,6 +94,11 @@ class Submission:
             "agent": agent,
             "files_sha256": self.files_sha256,
         }
+
+
+def checkpoint_index(seed: int, count: int) -> int:
+    """Which of ``count`` checkpoints plays the episode of env seed ``seed``: ``seed mod count``."""
+    return seed % count
 
 
 def name_problem(name) -> str | None:
@@ -160,7 +182,7 @@ def load_submission(folder: str | Path) -> Submission:
         link=data.get("link", ""),
         learner=agent.get("learner"),
         entry_point=agent.get("entry_point"),
-        checkpoint=agent.get("checkpoint"),
+        checkpoint=tuple(checkpoint) if isinstance(checkpoint := agent.get("checkpoint"), list) else checkpoint,
         options=dict(agent.get("options", {})),
         files_sha256=files_sha256(folder),
     )
@@ -201,14 +223,22 @@ def _agent_problem(agent: dict, folder: Path) -> str | None:
     if not isinstance(agent.get("options", {}), dict):
         return "[agent] 'options' must be a table"
     checkpoint = agent.get("checkpoint")
-    if checkpoint is not None:
-        if not isinstance(checkpoint, str):
-            return "[agent] 'checkpoint' must be a file name"
-        path = (folder / checkpoint).resolve()
-        if not path.is_relative_to(folder):
-            return f"[agent] checkpoint {checkpoint!r} lies outside the submission's folder"
-        if not path.is_file():
-            return f"checkpoint {checkpoint!r} is missing from {folder}"
+    if checkpoint is None:
+        return None
+    several = isinstance(checkpoint, list)
+    names = checkpoint if several else [checkpoint]
+    if not all(isinstance(name, str) and name for name in names):
+        return "[agent] 'checkpoint' must be a file name or a list of file names"
+    if several and not 2 <= len(names) <= MAX_CHECKPOINTS:
+        return f"[agent] a list of checkpoints holds 2 to {MAX_CHECKPOINTS} file names, got {len(names)}"
+    if len(set(names)) != len(names):
+        return "[agent] the list of checkpoints names a file twice"
+    outside = [name for name in names if not (folder / name).resolve().is_relative_to(folder)]
+    if outside:
+        return f"[agent] checkpoint {outside[0]!r} lies outside the submission's folder"
+    missing = [name for name in names if not (folder / name).resolve().is_file()]
+    if missing:
+        return f"checkpoint {missing[0]!r} is missing from {folder}"
     return None
 
 

@@ -37,6 +37,17 @@ class Crashes(Learner):
         os._exit(3)
 
 
+class FromFile(Learner):
+    # plays the action its checkpoint file holds (a number): a policy per checkpoint
+
+    def load(self, path):
+        with open(path) as handle:
+            self.action = int(handle.read())
+
+    def act(self, observation, snapshot=None, explore=False):
+        return self.action
+
+
 class Greedy(Learner):
     def act(self, observation, snapshot=None, explore=False):
         self.hoard = bytearray(8 * 2**30)  # beyond the worker's memory limit
@@ -60,6 +71,10 @@ def submissions(tmp_path):
         add(name, f'learner = "{name}"')
     for cls in ("Steady", "Raises", "Invalid", "Hangs", "Crashes", "Greedy"):
         add(cls.lower(), f'entry_point = "agents_here:{cls}"')
+    # two checkpoints played in turn: keep the lane at constant speed, or steer left off the road
+    pair = add("pair", 'entry_point = "agents_here:FromFile"\ncheckpoint = ["keep.txt", "left.txt"]')
+    (pair / "keep.txt").write_text("4")
+    (pair / "left.txt").write_text("7")
     return root
 
 

@@ -3,7 +3,8 @@ import json
 import pytest
 
 from mixed_traffic.benchmark import Limits, SubmissionError, evaluate, load_submission
-from mixed_traffic.benchmark.results import dumps
+from mixed_traffic.benchmark.results import dumps, results_problem
+from mixed_traffic.benchmark.submission import checkpoint_index
 from mixed_traffic.learning.training import train_seed
 
 
@@ -119,3 +120,31 @@ def test_results_carry_the_commit_the_run_started_at(submissions, tiny_suite, mo
     results, _ = run(submissions, "steady", tiny_suite, episodes=3, progress=progress)
     assert head["commit"] == "committed-during-the-run"
     assert results["commit"] == "started-at"
+
+
+def test_several_checkpoints_play_in_turn_and_are_scored_each(submissions, tiny_suite):
+    results, _ = run(submissions, "pair", tiny_suite, scenarios=["paper-random"], episodes=6, workers=2)
+    records = results["scenarios"]["paper-random"]["episode_records"]
+    played = {seed: outcome for seed, outcome in zip(records["seed"], records["outcome"], strict=True)}
+    # the episode of env seed s is played by checkpoint s mod 2: keep.txt stays on the road, left.txt leaves it
+    assert {checkpoint_index(s, 2) for s in played} == {0, 1}
+    for seed, outcome in played.items():
+        assert (outcome == "off-road") == (checkpoint_index(seed, 2) == 1)
+    keep, left = results["per_checkpoint"]["keep.txt"], results["per_checkpoint"]["left.txt"]
+    assert keep["episodes"] + left["episodes"] == results["overall"]["episodes"] == 6
+    assert (keep["off_road_ratio"], left["off_road_ratio"]) == (0.0, 1.0)
+    assert results["submission"]["agent"]["checkpoint"] == ["keep.txt", "left.txt"]
+    assert len(results["submission"]["agent"]["checkpoint_sha256"]) == 2
+    assert results_problem(json.loads(dumps(results))) is None
+    forged = json.loads(dumps(results))
+    forged["per_checkpoint"]["left.txt"]["off_road_ratio"] = 0.0
+    assert "per_checkpoint.left.txt.off_road_ratio" in results_problem(forged)
+    del forged["per_checkpoint"]
+    assert "per_checkpoint must be present" in results_problem(forged)
+
+
+def test_one_checkpoint_gives_no_per_checkpoint_figures(submissions, tiny_suite):
+    results, _ = run(submissions, "steady", tiny_suite, scenarios=["paper-random"], episodes=3)
+    assert "per_checkpoint" not in results and results_problem(results) is None
+    results["per_checkpoint"] = {}
+    assert "per_checkpoint must be absent" in results_problem(results)

@@ -40,6 +40,10 @@ COLUMNS = (  # (key in overall, heading, format)
 )
 
 
+CHECKPOINT_NOTE = (
+    "A submission with several checkpoints (one per training seed) plays them in turn, the episode "
+    "of env seed s by checkpoint s mod n; its row above scores them together, this table each alone."
+)
 UNSANDBOXED = "unsandboxed"
 UNSANDBOXED_NOTE = (
     "unsandboxed: evaluated with `--unsandboxed`, the policy outside the sandbox, where nothing kept it "
@@ -280,6 +284,17 @@ def _board_markdown(board: Board, heading: str, level: int, preamble: tuple[str,
             for s in (e.results["scenarios"][n] for n in scenarios)
         ]
         lines.append(f"| {escape_markdown(e.name)} | " + " | ".join(cells) + " |")
+    several = [e for e in board.entries if e.results.get("per_checkpoint")]
+    if several:
+        lines += ["", "#" * (level + 1) + " Per checkpoint", "", CHECKPOINT_NOTE, ""]
+        lines += [f"| Submission | Checkpoint | Episodes | {label.capitalize()} | Mean return |", "|" + "---|" * 5]
+        for e in several:
+            for checkpoint, o in e.results["per_checkpoint"].items():
+                played = o["episodes"] > 0
+                ratio = _fmt(o[board.metric], "pct") if played else "-"
+                mean = f"{o['mean_return']:.1f}" if played else "-"
+                name, file = escape_markdown(e.name), escape_markdown(checkpoint)
+                lines.append(f"| {name} | {file} | {o['episodes']} | {ratio} | {mean} |")
     return lines
 
 

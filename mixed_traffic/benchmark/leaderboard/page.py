@@ -7,6 +7,7 @@ Every text from a results file is HTML-escaped where it is written, and a link b
 from __future__ import annotations
 
 from mixed_traffic.benchmark.leaderboard.board import (
+    CHECKPOINT_NOTE,
     RATIO_NOTES,
     UNSANDBOXED,
     UNSANDBOXED_NOTE,
@@ -118,6 +119,31 @@ def _breakdown(board: Board, level: int = 3) -> str:
     return "\n".join(parts)
 
 
+def _checkpoints(board: Board, level: int = 2) -> str:
+    """Submissions that play several checkpoints: each checkpoint's figures."""
+    rows = []
+    for e in board.entries:
+        for checkpoint, o in (e.results.get("per_checkpoint") or {}).items():
+            played = o["episodes"] > 0
+            rows.append(
+                "<tr>"
+                + _cell(escape(e.name), e.name, "name")
+                + _cell(escape(checkpoint), checkpoint, "name")
+                + _cell(str(o["episodes"]), o["episodes"])
+                + (_ratio_cell(o, board.metric) if played else _cell("-", -1))
+                + _cell(f"{o['mean_return']:.1f}" if played else "-", o.get("mean_return", 0.0))
+                + "</tr>"
+            )
+    if not rows:
+        return ""
+    return (
+        f"\n<h{level}>Per checkpoint</h{level}><p>{escape(CHECKPOINT_NOTE)}</p>"
+        '<table class="sortable checkpoints"><thead><tr><th class=name>Submission</th><th class=name>Checkpoint</th>'
+        f"<th>Episodes</th><th>{escape(_label(board)).capitalize()}</th><th>Mean return</th></tr></thead>"
+        "<tbody>" + "".join(rows) + "</tbody></table>"
+    )
+
+
 def _plot(board: Board, width: int = 560, height: int = 360, plot_id: str = "plot") -> str:
     """Inline SVG: x = mean return, y = the board's ranking ratio, one labelled point per submission."""
     pad = 60
@@ -175,7 +201,7 @@ def _older(board: Board) -> str:
 <h3>{escape(_label(board)).capitalize()} against mean return</h3>
 {_plot(board, plot_id=f"plot-{escape(board.suite)}")}
 <h3>Per scenario</h3>
-{_breakdown(board, level=4)}"""
+{_breakdown(board, level=4)}{_checkpoints(board, level=3)}"""
 
 
 def page(board: Board) -> str:
@@ -194,7 +220,7 @@ Click a column heading to sort by it. The protocol: <code>docs/benchmark.md</cod
 <h2>{escape(_label(board)).capitalize()} against mean return</h2>
 {_plot(board)}
 <h2>Per scenario</h2>
-{_breakdown(board)}
+{_breakdown(board)}{_checkpoints(board)}
 {"".join(_older(other) for other in board.others)}
 {f"<h2>Not on the board</h2><ul>{skipped}</ul>" if skipped else ""}
 <script>{SCRIPT}</script>
