@@ -10,7 +10,6 @@ replay buffer beside the safe one (Alg. 1 lines 6-17).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -38,49 +37,56 @@ class DDQNConfig:
     buffer_size: int = 100_000  # transitions kept (paper: not given)
     learning_starts: int = 256  # transitions collected before the first update
     reward_scale: float = 0.01  # rewards are multiplied by this for learning (-2000 -> -20)
+    n_step: int = 1  # rewards summed before bootstrapping (1: the paper's one-step target)
 
 
 class ReplayBuffer:
     """A ring buffer of transitions, one row each in a preallocated CPU tensor.
 
-    A row is ``obs | next_obs | action | reward | terminal | next_allowed``: sampling a
-    mini-batch is one ``index_select`` instead of one per field. The fields are column views
-    of the rows. ``next_allowed`` (1 or 0 per action) marks the actions that can be taken in
-    ``next_obs``: all of them unless :meth:`allow` says otherwise.
+    A row is ``obs | next_obs | action | reward | terminal | steps | next_allowed``:
+    sampling a mini-batch is one ``index_select`` instead of one per field. The fields are
+    column views of the rows. ``steps`` is how many decisions the reward sums (n-step
+    returns: ``next_obs`` is that many decisions on). ``next_allowed`` (1 or 0 per action)
+    marks the actions that can be taken in ``next_obs``: all of them unless :meth:`allow`
+    says otherwise.
     """
 
-    FIELDS = ("obs", "next_obs", "action", "reward", "terminal", "next_allowed")
+    FIELDS = ("obs", "next_obs", "action", "reward", "terminal", "steps", "next_allowed")
 
     def __init__(self, capacity: int, obs_size: int = EGO_OBS_SIZE):
         self.capacity, self.obs_size = capacity, obs_size
         k = obs_size
-        self.rows = torch.zeros((capacity, 2 * k + 3 + N_ACTIONS), dtype=torch.float32)
+        self.rows = torch.zeros((capacity, 2 * k + 4 + N_ACTIONS), dtype=torch.float32)
         self.obs, self.next_obs = self.rows[:, :k], self.rows[:, k : 2 * k]
         self.action, self.reward, self.terminal = self.rows[:, 2 * k], self.rows[:, 2 * k + 1], self.rows[:, 2 * k + 2]
-        self.next_allowed = self.rows[:, 2 * k + 3 :]
+        self.steps = self.rows[:, 2 * k + 3]
+        self.next_allowed = self.rows[:, 2 * k + 4 :]
         self._rows = self.rows.numpy()  # a numpy view: cheap element writes
         self.size = 0
         self.cursor = 0
 
-    def add(self, obs, action: int, reward: float, next_obs, terminal: bool) -> None:
-        row, k = self._rows[self.cursor], self.obs_size
+    def add(self, obs, action: int, reward: float, next_obs, terminal: bool, steps: int = 1) -> int:
+        """Store one row; returns its index."""
+        index, k = self.cursor, self.obs_size
+        row = self._rows[index]
         row[:k], row[k : 2 * k] = obs, next_obs
-        row[2 * k], row[2 * k + 1], row[2 * k + 2] = action, reward, float(terminal)
-        row[2 * k + 3 :] = 1.0
+        row[2 * k], row[2 * k + 1], row[2 * k + 2], row[2 * k + 3] = action, reward, float(terminal), steps
+        row[2 * k + 4 :] = 1.0
         self.cursor = (self.cursor + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        return index
 
     def allow(self, row: int, allowed: np.ndarray) -> None:
         """Mark which actions can be taken in row ``row``'s next state."""
-        self._rows[row, 2 * self.obs_size + 3 :] = allowed
+        self._rows[row, 2 * self.obs_size + 4 :] = allowed
 
     def sample(self, index: torch.Tensor, device: torch.device | None = None) -> tuple[torch.Tensor, ...]:
-        """(obs, next_obs, action (int64), reward, terminal, next_allowed (bool)) of the rows ``index``."""
+        """(obs, next_obs, action (int64), reward, terminal, steps, next_allowed (bool)) of the rows ``index``."""
         batch, k = self.rows.index_select(0, index), self.obs_size
         if device is not None:
             batch = batch.to(device)
         fields = batch[:, :k], batch[:, k : 2 * k], batch[:, 2 * k].long(), batch[:, 2 * k + 1], batch[:, 2 * k + 2]
-        return (*fields, batch[:, 2 * k + 3 :] > 0.5)
+        return (*fields, batch[:, 2 * k + 3], batch[:, 2 * k + 4 :] > 0.5)
 
     def state_dict(self) -> dict:
         n = self.size
@@ -91,6 +97,9 @@ class ReplayBuffer:
     def load_state_dict(self, state: dict) -> None:
         n = int(state["size"])
         for key in self.FIELDS:
+            if key == "steps" and key not in state:  # checkpoints from before n-step returns: one step each
+                self.steps[:n] = 1.0
+                continue
             getattr(self, key)[:n] = state[key]
         self.size, self.cursor = n, int(state["cursor"])
 
@@ -161,10 +170,11 @@ def flatten_parameters(module: nn.Module) -> torch.Tensor:
 
 
 def double_dqn_targets(
-    online: nn.Module, target: nn.Module, reward, next_obs, terminal, gamma: float, allowed: torch.Tensor | None = None
+    online: nn.Module, target: nn.Module, reward, next_obs, terminal, gamma, allowed: torch.Tensor | None = None
 ):
     """y = r + gamma * Q_target(s', argmax_a Q_online(s', a)), and y = r where terminal.
 
+    ``gamma`` is a number or, with n-step returns, a tensor of each row's ``gamma ** steps``.
     With ``allowed`` ((batch, 9) bool), the argmax runs over the allowed actions of each s' only.
     """
     with torch.no_grad():
@@ -203,8 +213,12 @@ class DDQN(Learner):
         self.sampler = torch.Generator().manual_seed(seed)  # mini-batches (on the CPU: same on every device)
         self.updates = 0
         self.epsilon = self.config.epsilon_start
+        if not (isinstance(self.config.n_step, int) and self.config.n_step >= 1):
+            raise ValueError(f"n_step must be a whole number of at least 1, got {self.config.n_step!r}")
+        self._pending: dict[int, list[tuple]] = {}  # per env: the last decisions, not yet n-step rows
 
     def begin_epoch(self, epoch: int, env_index: int = 0) -> None:
+        self._flush(env_index)  # an epoch cut by the time limit: its last decisions, bootstrapped
         c = self.config
         fraction = min(epoch / c.epsilon_decay_epochs, 1.0) if c.epsilon_decay_epochs > 0 else 1.0
         self.epsilon = c.epsilon_start + fraction * (c.epsilon_end - c.epsilon_start)
@@ -226,17 +240,53 @@ class DDQN(Learner):
         return self.greedy(observation)
 
     def observe(self, transition: Transition, env_index: int = 0) -> None:
-        t = transition
-        self.buffer.add(t.observation, t.action, t.reward * self.config.reward_scale, t.next_observation, t.terminated)
+        self._store(transition, env_index)
+
+    def _store(self, transition: Transition, env_index: int = 0) -> list[int]:
+        """Add ``transition`` to the buffer (with n-step returns, the rows it completes);
+        returns the rows added whose next state is the transition's (none if it ended the episode)."""
+        t, c = transition, self.config
+        reward = t.reward * c.reward_scale
+        if c.n_step == 1:
+            row = self.buffer.add(t.observation, t.action, reward, t.next_observation, t.terminated)
+            return [] if t.terminated else [row]
+        pending = self._pending.setdefault(env_index, [])
+        # copies: a vector env writes each step's observations into the same arrays
+        pending.append((np.array(t.observation, dtype=np.float32), t.action, reward, np.array(t.next_observation)))
+        if t.terminated:
+            self._flush(env_index, t.next_observation, terminal=True)
+            return []
+        if len(pending) < c.n_step:
+            return []
+        return [self._emit(pending, t.next_observation, False)]
+
+    def _emit(self, pending: list[tuple], next_obs, terminal: bool) -> int:
+        """The row of ``pending``'s first decision: its rewards summed to ``next_obs``; drops it."""
+        gamma, total = self.config.gamma, 0.0
+        for _, _, reward, _ in reversed(pending):
+            total = reward + gamma * total
+        obs, action, _, _ = pending.pop(0)
+        return self.buffer.add(obs, action, total, next_obs, terminal, steps=len(pending) + 1)
+
+    def _flush(self, env_index: int, next_obs=None, terminal: bool = False) -> None:
+        """Store every pending decision of env ``env_index`` (at the episode's end, or, cut by
+        the time limit, at the next epoch's start: bootstrapped from the last state)."""
+        pending = self._pending.get(env_index)
+        if not pending:
+            return
+        next_obs = pending[-1][3] if next_obs is None else next_obs
+        while pending:
+            self._emit(pending, next_obs, terminal)
 
     def update(self) -> dict[str, float]:
         c, b = self.config, self.buffer
         if b.size < max(c.learning_starts, c.batch_size):
             return {}
         index = torch.randint(0, b.size, (c.batch_size,), generator=self.sampler)
-        obs, next_obs, action, reward, terminal, allowed = b.sample(index, self.device)
+        obs, next_obs, action, reward, terminal, steps, allowed = b.sample(index, self.device)
         allowed = allowed if self.masked_targets else None
-        y = double_dqn_targets(self.online, self.target, reward, next_obs, terminal, c.gamma, allowed)
+        gamma = c.gamma if c.n_step == 1 else c.gamma**steps
+        y = double_dqn_targets(self.online, self.target, reward, next_obs, terminal, gamma, allowed)
         with torch.no_grad():
             loss = self.online.huber_backward(obs, action, y)
             self.optimizer.step()
@@ -256,6 +306,11 @@ class DDQN(Learner):
                 sampler=self.sampler.get_state(),
                 updates=self.updates,
                 epsilon=self.epsilon,
+                pending={
+                    str(env): [[torch.as_tensor(o), a, r, torch.as_tensor(n)] for o, a, r, n in entries]
+                    for env, entries in self._pending.items()
+                    if entries
+                },
             )
         return state
 
@@ -268,6 +323,10 @@ class DDQN(Learner):
             self.rng.bit_generator.state = state["rng"]
             self.sampler.set_state(state["sampler"])
             self.updates, self.epsilon = int(state["updates"]), float(state["epsilon"])
+            self._pending = {
+                int(env): [(o.numpy(), int(a), float(r), n.numpy()) for o, a, r, n in entries]
+                for env, entries in state.get("pending", {}).items()
+            }
 
 
 REFINEMENTS = (  # departures from the paper, on by default
@@ -275,7 +334,9 @@ REFINEMENTS = (  # departures from the paper, on by default
     "exempt_followers",
     "safe_targets",
     "skip_still_unsafe",
+    "n_step",
 )
+SAFE_N_STEP = 10  # SafeRL's n-step returns: 2 s of decisions (the paper's, and ConvRL's: 1)
 
 
 class SafeDDQN(DDQN):
@@ -283,8 +344,8 @@ class SafeDDQN(DDQN):
 
     ``supervisor`` options (``t_pred``, ``d_s``, ``prediction``...) override the scenario's.
 
-    Four departures from the paper (:data:`REFINEMENTS`), each on by default and each
-    switchable, and a fifth off by default; ``paper_faithful=True`` turns off those not given
+    Five departures from the paper (:data:`REFINEMENTS`), each on by default and each
+    switchable, and a sixth off by default; ``paper_faithful=True`` turns off those not given
     explicitly:
 
     - ``braking_margin`` (the supervisor's): the gap to an MV ahead must leave room to brake.
@@ -296,6 +357,13 @@ class SafeDDQN(DDQN):
     - ``skip_still_unsafe``: the unsafe experience is not stored where the replacement too
       is judged unsafe (every action is: an MV cutting in close ahead), since the state is
       to blame there, not the action.
+    - ``n_step`` = :data:`SAFE_N_STEP` (the paper's: 1): the target sums the rewards of 10
+      decisions before it bootstraps. Stopped, six of the nine actions leave the ego where
+      it is; with one-step targets each such decision bootstraps on the same state's
+      maximum over near-equal noisy values, so their overestimate compounds by up to
+      ``1 / (1 - gamma)``, standing still came to look worth more than driving (values
+      beyond any return the reward allows), and training policies stopped and stayed
+      stopped once exploration had faded. Ten-step targets bootstrap once in ten decisions.
     - ``credit_fallback`` (off unless asked for: the stored SafeRL results, the leaderboard's
       training track among them, were made without it): where every action is judged unsafe, every proposal becomes the
       fallback (keep lane and brake), so the proposal is stored with the outcome the
@@ -319,8 +387,9 @@ class SafeDDQN(DDQN):
         paper_faithful: bool = False,
         **config,
     ):
-        super().__init__(scenario, seed, device, **config)
         refined = not paper_faithful
+        config.setdefault("n_step", SAFE_N_STEP if refined else 1)
+        super().__init__(scenario, seed, device, **config)
         supervisor = dict(supervisor or {})
         for name in ("braking_margin", "exempt_followers"):
             supervisor.setdefault(name, refined)
@@ -359,13 +428,15 @@ class SafeDDQN(DDQN):
         self._credited.pop(env_index, None)
 
     def observe(self, transition: Transition, env_index: int = 0) -> None:
-        rows = [self.buffer.cursor]
-        super().observe(transition, env_index)
+        t = transition
+        rows = self._store(t, env_index)
         credited = self._credited.pop(env_index, None)
-        if credited is not None and credited != transition.action:
-            rows.append(self.buffer.cursor)
-            super().observe(dataclasses.replace(transition, action=credited), env_index)
-        self._last_rows[env_index] = [] if transition.terminated else rows
+        if credited is not None and credited != t.action:  # one step: the fallback's outcome, this decision's
+            row = self.buffer.add(
+                t.observation, credited, t.reward * self.config.reward_scale, t.next_observation, t.terminated
+            )
+            rows = rows if t.terminated else [*rows, row]
+        self._last_rows[env_index] = [] if t.terminated else rows
 
     def epoch_stats(self, env_index: int = 0) -> dict:
         return {**super().epoch_stats(env_index), "interventions": self._interventions.get(env_index, 0)}

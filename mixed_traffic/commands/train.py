@@ -47,6 +47,7 @@ def cmd_train(args) -> int:
 
 
 SUPERVISED = ("safe-ddqn",)  # the learners the supervision options below are for
+DOUBLE_DQN = ("safe-ddqn", "ddqn")  # the learners --n-step is for
 SUPERVISOR_SWITCHES = ("braking_margin", "exempt_followers")  # the supervisor's departures from the paper
 LEARNER_SWITCHES = ("safe_targets", "skip_still_unsafe", "credit_fallback")  # the learner's
 
@@ -62,7 +63,14 @@ def supervision_options(args) -> dict:
         options["paper_faithful"] = True
     if supervisor:
         options["supervisor"] = supervisor
-    if options and args.agent not in SUPERVISED:
+    if args.n_step is not None:  # a Double DQN setting, for either learner
+        if args.agent not in DOUBLE_DQN:
+            raise CommandError(f"--n-step: only for {', '.join(DOUBLE_DQN)}, not {args.agent!r}")
+        if args.n_step < 1:
+            raise CommandError(f"--n-step must be a whole number of at least 1, got {args.n_step}")
+        options["n_step"] = args.n_step
+    supervised = {key: value for key, value in options.items() if key != "n_step"}
+    if supervised and args.agent not in SUPERVISED:
         flags = ("supervisor_prediction", *SUPERVISOR_SWITCHES, *LEARNER_SWITCHES)
         named = [name for name in flags if getattr(args, name) is not None] + ["paper_faithful"] * args.paper_faithful
         given = ", ".join("--" + name.replace("_", "-") for name in named)
@@ -207,6 +215,13 @@ def register(commands) -> None:
             action=argparse.BooleanOptionalAction,
             help=f"safe-ddqn: {meaning} (default: {default})",
         )
+    train.add_argument(
+        "--n-step",
+        type=int,
+        metavar="N",
+        help="ddqn, safe-ddqn: rewards of N decisions summed before the target bootstraps "
+        "(default: safe-ddqn 10, 1 with --paper-faithful; ddqn 1, the paper's)",
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)
 

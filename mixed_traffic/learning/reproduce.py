@@ -44,6 +44,7 @@ VARIANTS: dict[str, tuple[str, dict]] = {  # name -> (learner, options)
     "safe-ddqn-no-follower-exemption": ("safe-ddqn", {"supervisor": {"exempt_followers": False}}),
     "safe-ddqn-no-safe-targets": ("safe-ddqn", {"safe_targets": False}),
     "safe-ddqn-no-skip": ("safe-ddqn", {"skip_still_unsafe": False}),
+    "safe-ddqn-no-n-step": ("safe-ddqn", {"n_step": 1}),  # one-step targets, as the paper's
     "safe-ddqn-credit": ("safe-ddqn", {"credit_fallback": True}),  # the fallback's outcome credited
     "ddqn": ("ddqn", {}),  # ConvRL
 }

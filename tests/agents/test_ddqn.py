@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -169,21 +171,25 @@ def test_safe_ddqn_replaces_unsafe_actions_and_stores_the_unsafe_experience(writ
         learner.act(observation)
 
 
-def test_safe_ddqn_marks_what_can_be_taken_in_each_next_state(write_scenario):
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_safe_ddqn_marks_what_can_be_taken_in_each_next_state(write_scenario, n_step):
     env = alone_in_the_left_lane(write_scenario)
     observation, _ = env.reset(seed=0)
-    learner = SafeDDQN(env.scenario, seed=0)
+    learner = SafeDDQN(env.scenario, seed=0, n_step=n_step)
     learner.begin_epoch(1000)
-    for _ in range(3):
+    reachable = []  # what can reach the env in each state acted in
+    for _ in range(n_step + 4):
+        reachable.append(learner.supervisor.reachable(env.snapshot()).astype(float).tolist())
         action = learner.act(observation, env.snapshot(), explore=True)
         next_observation, reward, terminated, _, _ = env.step(action)
         learner.observe(Transition(observation, action, reward, next_observation, terminated))
         observation = next_observation
     executed = learner.buffer.terminal[: learner.buffer.size] == 0
-    marks = learner.buffer.next_allowed[: learner.buffer.size][executed]
-    # in the left lane, leaving the road to the left is never what reaches the env
-    assert marks[:-1].tolist() == [[1.0] * 6 + [0.0] * 3] * (len(marks) - 1)
-    assert marks[-1].tolist() == [1.0] * 9  # the last s' has not been acted in yet
+    marks = learner.buffer.next_allowed[: learner.buffer.size][executed].tolist()
+    # the row of decision k bootstraps in the state n decisions on, marked when the ego acted there
+    assert len(marks) == 5 and marks[:-1] == reachable[n_step : n_step + 4]
+    assert [1.0] * 6 + [0.0] * 3 in reachable  # in the left lane, leaving the road to the left never reaches the env
+    assert marks[-1] == [1.0] * 9  # the last s' has not been acted in yet
     plain = SafeDDQN(env.scenario, seed=0, safe_targets=False)
     assert plain.masked_targets is False
 
@@ -228,7 +234,7 @@ def test_paper_faithful_safe_ddqn_turns_every_departure_off_unless_given():
 def test_where_every_action_is_unsafe_the_proposal_is_credited_with_the_fallbacks_outcome():
     env = mixed_traffic.ego_env("paper-two-lane-matched")  # green about to cut in: every action unsafe
     observation, _ = env.reset(seed=0)
-    learner = SafeDDQN(env.scenario, seed=0, credit_fallback=True)
+    learner = SafeDDQN(env.scenario, seed=0, credit_fallback=True, n_step=1)
     learner.begin_epoch(0)  # epsilon 1: random proposals
     proposals, fallback = [], action_index(KEEP, BRAKE)
     for _ in range(5):
@@ -249,3 +255,78 @@ def test_where_every_action_is_unsafe_the_proposal_is_credited_with_the_fallback
             assert getattr(b, field)[i].tolist() == getattr(b, field)[i - 1].tolist()
     plain = SafeDDQN(env.scenario, seed=0)  # the default: off (the stored results were made so)
     assert not plain.settings()["credit_fallback"] and not SafeDDQN(env.scenario, paper_faithful=True).credit_fallback
+
+
+def n_step_learner(n: int) -> DDQN:
+    return DDQN(mixed_traffic.ego_env("paper-two-lane").scenario, seed=0, n_step=n, reward_scale=1.0, gamma=0.5)
+
+
+def step(i: int, terminated: bool = False) -> Transition:
+    """Decision i: observation i, action i, reward 2**i, next observation i + 1."""
+    return Transition(np.full(12, i, np.float32), i, 2.0**i, np.full(12, i + 1, np.float32), terminated)
+
+
+def rows(buffer, n: int) -> list[tuple]:
+    """(first observation, action, reward, next observation, terminal, steps) of the first n rows."""
+    return [
+        (
+            buffer.obs[i, 0].item(),
+            int(buffer.action[i]),
+            buffer.reward[i].item(),
+            buffer.next_obs[i, 0].item(),
+            bool(buffer.terminal[i]),
+            int(buffer.steps[i]),
+        )
+        for i in range(n)
+    ]
+
+
+def test_n_step_rows_sum_the_discounted_rewards_to_n_decisions_on():
+    learner = n_step_learner(3)
+    for i in range(4):
+        learner.observe(step(i))
+    # gamma 0.5: rows from decisions 0 and 1, each 3 decisions long
+    assert rows(learner.buffer, 2) == [
+        (0, 0, 1 + 0.5 * 2 + 0.25 * 4, 3, False, 3),
+        (1, 1, 2 + 0.5 * 4 + 0.25 * 8, 4, False, 3),
+    ]
+    learner.observe(step(4, terminated=True))  # the episode ends: every pending decision is stored, terminal
+    assert rows(learner.buffer, 5)[2:] == [
+        (2, 2, 4 + 0.5 * 8 + 0.25 * 16, 5, True, 3),
+        (3, 3, 8 + 0.5 * 16, 5, True, 2),
+        (4, 4, 16, 5, True, 1),
+    ]
+
+
+def test_an_episode_cut_by_the_time_limit_bootstraps_its_last_decisions_at_the_next_epoch():
+    learner = n_step_learner(3)
+    for i in range(2):
+        learner.observe(step(i))
+    assert learner.buffer.size == 0
+    learner.begin_epoch(1)
+    assert rows(learner.buffer, 2) == [(0, 0, 1 + 0.5 * 2, 2, False, 2), (1, 1, 2, 2, False, 1)]
+
+
+def test_pending_decisions_survive_a_checkpoint(tmp_path):
+    learner = n_step_learner(3)
+    for i in range(2):
+        learner.observe(step(i))
+    resumed = n_step_learner(3)
+    resumed.load_state_dict(learner.state_dict())
+    for each in (learner, resumed):
+        each.observe(step(2))
+    assert rows(resumed.buffer, 1) == rows(learner.buffer, 1) == [(0, 0, 1 + 0.5 * 2 + 0.25 * 4, 3, False, 3)]
+
+
+def test_n_step_targets_discount_by_the_rows_own_steps():
+    learner = n_step_learner(3)
+    learner.config = dataclasses.replace(learner.config, batch_size=4, learning_starts=4)
+    for i in range(3):
+        learner.observe(step(i))
+    learner.observe(step(3, terminated=True))
+    assert learner.buffer.steps[:4].tolist() == [3.0, 3.0, 2.0, 1.0]
+    obs, next_obs, action, reward, terminal, steps, _ = learner.buffer.sample(torch.arange(4))
+    gamma = learner.config.gamma**steps
+    got = double_dqn_targets(learner.online, learner.target, reward, next_obs, terminal, gamma)
+    value = learner.target(next_obs).gather(1, learner.online(next_obs).argmax(1, keepdim=True)).squeeze(1)
+    assert torch.allclose(got, reward + (1 - terminal) * 0.5**steps * value)
