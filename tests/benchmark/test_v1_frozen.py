@@ -53,10 +53,10 @@ def test_stored_v1_results_of_the_cheap_baselines_reproduce(name):
 
 
 def test_stored_v1_training_track_reproduces_its_first_epochs():
-    old = stored("safe-ddqn", "training")
+    old = stored("ddqn", "training")
     epochs = 2
     results, _ = evaluate(
-        load_submission(LEADERBOARD / "submissions" / "safe-ddqn"), get_suite("v1"), track="training", episodes=epochs
+        load_submission(LEADERBOARD / "submissions" / "ddqn"), get_suite("v1"), track="training", episodes=epochs
     )
     new = json.loads(dumps(results))
     assert new["training"]["scenario"] == old["training"]["scenario"] == "paper-two-lane"
