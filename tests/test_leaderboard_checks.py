@@ -202,8 +202,10 @@ def test_results_whose_folder_names_another_submission_are_refused(board, capsys
 def test_results_of_a_folder_whose_files_changed_are_refused(board, capsys):
     (board / "submissions" / "ddqn" / "seed-0.pt").write_bytes(b"other weights")
     status, lines = build(board, capsys)
-    assert status == 2 and len(lines) == 4  # both tracks' results, suite v2's, and the summary
-    for line, name in zip(lines, ("ddqn.json", "ddqn.training.json", "ddqn.v2.json"), strict=False):
+    assert status == 2 and len(lines) == 5  # both tracks' results of both suites, and the summary
+    for line, name in zip(
+        lines, ("ddqn.json", "ddqn.training.json", "ddqn.v2.json", "ddqn.v2.training.json"), strict=False
+    ):
         assert line.startswith(f"mixed-traffic: error: {name}: the files of ") and "not those evaluated" in line
     assert not (board / "README.md").exists()
 
