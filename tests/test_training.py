@@ -230,6 +230,25 @@ def test_reproduce_writes_the_table_and_both_figures(tmp_path, short):
     assert (tmp_path / "again" / "fig6_eval_return.png").stat().st_size > 1000
 
 
+def test_reproduce_refuses_runs_trained_with_other_learner_settings(tmp_path, short, capsys):
+    plan = Plan(epochs=1, seeds=(0,), scenario=short, eval_every=1, eval_episodes=1, variants=("safe-ddqn",))
+    reproduce(tmp_path, plan, workers=1)
+    folder = tmp_path / "safe-ddqn" / "seed-0"
+    reproduce(tmp_path, plan, workers=1)  # finished with today's settings: skipped, not refused
+    # as if trained before SafeRL's default target changed: that run must not join today's table
+    run = json.loads((folder / "run.json").read_text())
+    run["learner_settings"]["config"]["n_step"] = 1
+    (folder / "run.json").write_text(json.dumps(run))
+    records = (folder / "epochs.jsonl").read_bytes()
+    with pytest.raises(RunError, match=r"learner_settings\.config\.n_step: 1 -> 10.*delete the folder"):
+        reproduce(tmp_path, plan, workers=1)
+    command = ["reproduce", "--scenario", short, "--variants", "safe-ddqn", "--seeds", "0", "--epochs", "1"]
+    assert main([*command, "--out", str(tmp_path), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "n_step: 1 -> 10" in err[0]
+    assert (folder / "epochs.jsonl").read_bytes() == records  # nothing trained, nothing lost
+
+
 @pytest.mark.skipif(
     os.environ.get("MIXED_TRAFFIC_TEST_RAY") != "1",
     reason="starting Ray takes a minute: set MIXED_TRAFFIC_TEST_RAY=1 (and pip install 'mixed-traffic[ray]')",

@@ -31,7 +31,7 @@ import numpy as np
 
 from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.common.jobs import run_jobs
-from mixed_traffic.learning.training import read_jsonl, signals_handled_by, train, write_json
+from mixed_traffic.learning.training import RunError, differences, read_jsonl, signals_handled_by, train, write_json
 
 AGENTS = ("safe-ddqn", "ddqn")  # Table IV's rows: the refined SafeRL and ConvRL
 VARIANTS: dict[str, tuple[str, dict]] = {  # name -> (learner, options)
@@ -91,7 +91,7 @@ def _train_one(folder: str, variant: str, seed: int, plan: Plan) -> dict:
         if summary.get("epochs") >= plan.epochs:
             return summary
     resume = (folder_path / "run.json").is_file()  # without a checkpoint it trains again from epoch 0
-    agent, options = VARIANTS[variant]
+    agent, options = _asked(variant, plan)
     return train(
         folder,
         agent,
@@ -101,9 +101,39 @@ def _train_one(folder: str, variant: str, seed: int, plan: Plan) -> dict:
         resume=resume,
         eval_every=plan.eval_every,
         eval_episodes=plan.eval_episodes,
-        options={"epsilon_decay_epochs": plan.epsilon_decay_epochs, **options},
+        options=options,
         variant=variant,
     )
+
+
+def _asked(variant: str, plan: Plan) -> tuple[str, dict]:
+    """The learner and the options a variant's runs are trained with under ``plan``."""
+    agent, options = VARIANTS[variant]
+    return agent, {"epsilon_decay_epochs": plan.epsilon_decay_epochs, **options}
+
+
+def check_learner_settings(folder: Path, variant: str, seed: int, plan: Plan) -> None:
+    """Refuse a run folder whose learner was made with other settings than its variant's today
+    (a default changed since): skipped as finished or resumed, it would mix two experiments
+    in one table."""
+    import mixed_traffic
+    from mixed_traffic.learner import make_learner
+
+    try:
+        trained = json.loads((folder / "run.json").read_text(encoding="utf-8")).get("learner_settings")
+    except (OSError, ValueError, AttributeError):
+        return  # no run yet, or one Run reports unreadable itself
+    if trained is None:  # a run.json from before learner settings were recorded
+        return
+    agent, options = _asked(variant, plan)
+    scenario = mixed_traffic.ego_env(plan.scenario).scenario
+    today = make_learner(agent, scenario, seed=seed, **options).settings()
+    changed = differences(trained, today, "learner_settings")
+    if changed:
+        raise RunError(
+            f"{folder} was trained with other learner settings than its variant has now "
+            f"({'; '.join(changed)}): delete the folder to train it again, or choose another --out"
+        )
 
 
 PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
@@ -144,6 +174,8 @@ def reproduce(
     """
     out = Path(out)
     jobs = [(variant, seed) for seed in plan.seeds for variant in plan.variants]
+    for variant, seed in jobs:
+        check_learner_settings(run_folder(out, variant, seed), variant, seed, plan)
     bar = _ProgressBar(out, jobs, plan.epochs) if progress else None
     try:
         with _forwarding_stops(ray_address is None):

@@ -359,7 +359,7 @@ class Run:
         if self.config.epochs > asked.get("epochs", 0):
             (self.folder / "summary.json").unlink(missing_ok=True)  # rewritten when the longer run ends
         if asked.get("learner_settings") not in (None, self.learner.settings()):
-            changed = _differences(asked["learner_settings"], self.learner.settings(), "learner_settings")
+            changed = differences(asked["learner_settings"], self.learner.settings(), "learner_settings")
             log.warning("resuming %s with other learner settings: %s", self.folder, "; ".join(changed))
         write_json(run_json, self._run_record(asked.get("environment", self.environment)))
 
@@ -383,7 +383,7 @@ class Run:
                 f"not shrink it to {self.config.epochs}"
             )
         if asked.get("environment") not in (None, self.environment):
-            changed = _differences(asked["environment"], self.environment)
+            changed = differences(asked["environment"], self.environment)
             log.warning("resuming %s in another environment than it started in: %s", self.folder, "; ".join(changed))
 
     def _check_records(self, loop: dict) -> None:
@@ -624,13 +624,13 @@ def _is_record(line: bytes) -> bool:
         return False
 
 
-def _differences(before, now, prefix: str = "") -> list[str]:
+def differences(before, now, prefix: str = "") -> list[str]:
     """``key: before -> now`` for each leaf of two nested dicts that differs."""
     if not (isinstance(before, dict) and isinstance(now, dict)):
         return [] if before == now else [f"{prefix or 'environment'}: {before!r} -> {now!r}"]
     changed = []
     for key in sorted(set(before) | set(now), key=str):
-        changed += _differences(before.get(key), now.get(key), f"{prefix}.{key}" if prefix else str(key))
+        changed += differences(before.get(key), now.get(key), f"{prefix}.{key}" if prefix else str(key))
     return changed
 
 
