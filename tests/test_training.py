@@ -235,9 +235,10 @@ def test_reproduce_refuses_runs_trained_with_other_learner_settings(tmp_path, sh
     reproduce(tmp_path, plan, workers=1)
     folder = tmp_path / "safe-ddqn" / "seed-0"
     reproduce(tmp_path, plan, workers=1)  # finished with today's settings: skipped, not refused
-    # as if trained before SafeRL's default target changed: that run must not join today's table
+    # as if trained before SafeRL's default target changed (and before run.json recorded the
+    # target's length, whose value was then 1): that run must not join today's table
     run = json.loads((folder / "run.json").read_text())
-    run["learner_settings"]["config"]["n_step"] = 1
+    del run["learner_settings"]["config"]["n_step"]
     (folder / "run.json").write_text(json.dumps(run))
     records = (folder / "epochs.jsonl").read_bytes()
     with pytest.raises(RunError, match=r"learner_settings\.config\.n_step: 1 -> 10.*delete the folder"):

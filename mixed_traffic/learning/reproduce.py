@@ -106,6 +106,10 @@ def _train_one(folder: str, variant: str, seed: int, plan: Plan) -> dict:
     )
 
 
+# Learner settings recorded now that runs trained before them lack: the value their code had.
+SETTINGS_ADDED = {"config.n_step": 1}
+
+
 def _asked(variant: str, plan: Plan) -> tuple[str, dict]:
     """The learner and the options a variant's runs are trained with under ``plan``."""
     agent, options = VARIANTS[variant]
@@ -125,6 +129,13 @@ def check_learner_settings(folder: Path, variant: str, seed: int, plan: Plan) ->
         return  # no run yet, or one Run reports unreadable itself
     if trained is None:  # a run.json from before learner settings were recorded
         return
+    for path, value in SETTINGS_ADDED.items():  # what a run made before a setting existed had
+        *parents, name = path.split(".")
+        record = trained
+        for parent in parents:
+            record = record.get(parent) if isinstance(record, dict) else None
+        if isinstance(record, dict):
+            record.setdefault(name, value)
     agent, options = _asked(variant, plan)
     scenario = mixed_traffic.ego_env(plan.scenario).scenario
     today = make_learner(agent, scenario, seed=seed, **options).settings()
