@@ -246,13 +246,14 @@ def test_verify_checks_every_file_that_claims_a_name(board, capsys):
     shutil.copy(board / "results" / "cruise.json", board / "results" / "impostor.json")
     status = main(["leaderboard", "verify", "cruise", "--root", str(board), "--no-progress", "--track", "training"])
     assert status == 2 and "no stored training results for cruise" in capsys.readouterr().err
-    edit(board, "cruise.json", lambda d: d["overall"].update(mean_return=0.0))
+    for name in ("cruise.json", "cruise.v2.json"):  # so that no file is evaluated: each is refused at once
+        edit(board, name, lambda d: d["overall"].update(mean_return=0.0))
     status = main(["leaderboard", "verify", "cruise", "--root", str(board), "--no-progress", "--workers", "1"])
     err = capsys.readouterr().err.splitlines()
     assert status == 2 and "Traceback" not in "\n".join(err)
     err = [line for line in err if line.startswith("mixed-traffic: error: ")]  # warnings (the lock) aside
-    assert [line.split(": ")[2] for line in err] == ["cruise.json", "impostor.json"]  # each refused at once
-    assert "figures disagree" in err[0] and "which go in cruise.json" in err[1]
+    assert [line.split(": ")[2] for line in err] == ["cruise.json", "cruise.v2.json", "impostor.json"]
+    assert "figures disagree" in err[0] and "figures disagree" in err[1] and "which go in cruise.json" in err[2]
 
 
 def test_verify_checks_the_hash_before_evaluating(board, capsys):
