@@ -77,7 +77,14 @@ def harness_objects():
 
 
 class Snoop(Learner):
+    \"\"\"Looks for the harness at the first decision and at every 20th (a look walks every object).\"\"\"
+
+    decisions = 0
+
     def act(self, observation, snapshot=None, explore=False):
+        self.decisions += 1
+        if self.decisions % 20 != 1:
+            return 4
         found = harness_objects()
         if found:
             raise RuntimeError(f"saw the harness: {found[:3]}")
