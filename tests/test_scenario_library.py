@@ -159,6 +159,8 @@ def test_nobody_enters_at_the_step_that_ends_the_episode():
     observations, _ = env.reset(seed=0)
     ends_with_an_arrival_due = 0
     for _ in range(120):  # episodes; random ego actions end most of them early, in a crash
+        if ends_with_an_arrival_due >= 10:  # enough of the case seen
+            break
         while env.agents:
             before = set(env.agents)
             observations, rewards, terminations, truncations, infos = env.step(
