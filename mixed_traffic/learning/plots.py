@@ -135,6 +135,7 @@ def plot_ablation(table: dict, out_dir: str | os.PathLike) -> Path:
         ylabel="training epochs [%]",
         title=f"How training epochs ended: {table['scenario']}, {table['epochs']} epochs, seeds {table['seeds']}",
     )
+    ax.set_ylim(bottom=0, top=max(ax.get_ylim()[1], 1.0))  # a share: never below 0, 0-1% where all are 0
     ax.legend()
     ax.grid(alpha=0.3, axis="y")
     path = _save(fig, Path(out_dir) / "ablation.png")
