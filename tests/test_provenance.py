@@ -92,14 +92,19 @@ def test_the_learner_module_chooses_mkls_compatible_branch_unless_the_user_chose
     assert _fingerprint("import mixed_traffic.learner", MKL_CBWR="AUTO")[0] == "AUTO"
 
 
-def _has_avx512() -> bool:
+def _intel_with_avx512() -> bool:
+    """MKL picks its code by instruction set on Intel CPUs only; on others it takes one path."""
     try:
-        return " avx512f " in f" {Path('/proc/cpuinfo').read_text().split('flags', 1)[1].splitlines()[0]} "
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+        flags = cpuinfo.split("flags", 1)[1].splitlines()[0]
     except (OSError, IndexError):
         return False
+    return "GenuineIntel" in cpuinfo and " avx512f " in f" {flags} "
 
 
-@pytest.mark.skipif(not _has_avx512(), reason="needs a CPU with AVX-512 to stand for two kinds of CPU")
+@pytest.mark.skipif(
+    not _intel_with_avx512(), reason="needs an Intel CPU with AVX-512, where MKL has two code paths to compare"
+)
 def test_matrix_products_give_the_same_bits_on_avx2_and_avx512_code():
     """MKL restricted to AVX2 stands for an older or another vendor's CPU."""
     learner = "import mixed_traffic.learner"
