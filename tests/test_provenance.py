@@ -1,6 +1,7 @@
 """What results record of their making, the lock, and matrix products that do not depend on the CPU."""
 
 import hashlib
+import json
 import subprocess
 import sys
 import tomllib
@@ -113,3 +114,24 @@ def test_matrix_products_give_the_same_bits_on_avx2_and_avx512_code():
     # The check can fail: MKL's own choice (AUTO) gives other bits on the two.
     auto = [_fingerprint(learner, MKL_CBWR="AUTO", MKL_ENABLE_INSTRUCTIONS=isa)[1] for isa in ("AVX512", "AVX2")]
     assert auto[0] != auto[1]
+
+
+def test_same_bits_tells_a_copied_run_from_one_that_parts(tmp_path):
+    """benchmarks/same_bits.py: a copy is the same bits; one changed return makes the runs part."""
+    import shutil
+
+    stored = ROOT / "docs/results/ablation/paper-two-lane/safe-ddqn/seed-0"
+    copy = tmp_path / "copy"
+    shutil.copytree(stored, copy)
+    script = [sys.executable, str(ROOT / "benchmarks/same_bits.py"), str(copy), str(stored)]
+    same = subprocess.run(script, capture_output=True, text=True, timeout=60)
+    assert same.returncode == 0 and "the same bits" in same.stdout
+
+    lines = (copy / "epochs.jsonl").read_text(encoding="utf-8").splitlines()
+    lines[7] = json.dumps(json.loads(lines[7]) | {"return": json.loads(lines[7])["return"] + 1.0})
+    (copy / "epochs.jsonl").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    parted = subprocess.run(script, capture_output=True, text=True, timeout=60)
+    assert parted.returncode == 1 and "first at record 7 (epoch 7)" in parted.stdout
+
+    not_a_run = subprocess.run([*script[:2], str(tmp_path), str(stored)], capture_output=True, text=True, timeout=60)
+    assert not_a_run.returncode == 2 and "not a run folder" in not_a_run.stderr and "Traceback" not in not_a_run.stderr
