@@ -4,7 +4,7 @@ import os
 import pytest
 
 from mixed_traffic.cli import main
-from mixed_traffic.learning.reproduce import ABLATION, Plan, reproduce
+from mixed_traffic.learning.reproduce import ABLATION, ADDITIONS, DEPARTURES, Plan, reproduce
 from mixed_traffic.learning.training import Run, RunError, read_jsonl, train
 
 SHORT = """
@@ -228,6 +228,29 @@ def test_reproduce_writes_the_table_and_both_figures(tmp_path, short):
     # plot again from the run folders
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "fig6_eval_return.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("group", "reference"),
+    [(DEPARTURES, "safe-ddqn"), (ADDITIONS[1:], "safe-ddqn-paper")],
+    ids=["departures", "additions"],
+)
+def test_each_departure_variant_changes_one_setting_of_its_reference_and_each_a_different_one(group, reference):
+    import mixed_traffic
+    from mixed_traffic.learner import make_learner
+    from mixed_traffic.learning.reproduce import _asked
+    from mixed_traffic.learning.training import differences
+
+    scenario = mixed_traffic.ego_env("paper-two-lane").scenario
+
+    def settings(variant):
+        agent, options = _asked(variant, Plan())
+        return make_learner(agent, scenario, seed=0, **options).settings()
+
+    changed = [differences(settings(reference), settings(variant), "") for variant in group]
+    assert all(len(change) == 1 for change in changed), dict(zip(group, changed, strict=True))
+    assert len({change[0].split(":")[0] for change in changed}) == len(group)
+    assert ADDITIONS[0] == "safe-ddqn-paper" and len(ADDITIONS) == len(DEPARTURES) + 1
 
 
 def test_reproduce_refuses_runs_trained_with_other_learner_settings(tmp_path, short, capsys):

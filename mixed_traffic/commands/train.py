@@ -103,9 +103,9 @@ def require_matplotlib() -> None:
 
 
 def _variant_groups() -> dict[str, tuple[str, ...]]:
-    from mixed_traffic.learning.reproduce import ABLATION, AGENTS, DEPARTURES
+    from mixed_traffic.learning.reproduce import ABLATION, ADDITIONS, AGENTS, DEPARTURES
 
-    return {"ablation": ABLATION, "departures": DEPARTURES, "table4": AGENTS}
+    return {"ablation": ABLATION, "departures": DEPARTURES, "additions": ADDITIONS, "table4": AGENTS}
 
 
 VARIANT_GROUPS = _variant_groups()
@@ -238,7 +238,8 @@ def register(commands) -> None:
         choices=(*VARIANT_GROUPS, *VARIANTS),
         metavar="VARIANT",
         help="what to train: variants by name, or groups (ablation: SafeRL with each prediction, paper-faithful "
-        "SafeRL and ConvRL, the default; departures: SafeRL with one departure off each; table4: SafeRL and "
+        "SafeRL and ConvRL, the default; departures: SafeRL with one departure off each; additions: the "
+        "paper-faithful SafeRL, alone and with one departure on each; table4: SafeRL and "
         f"ConvRL). Variants: {', '.join(VARIANTS)}",
     )
     reproduce.add_argument("--scenario", help="built-in name or .toml path (default: paper-two-lane)")

@@ -8,10 +8,11 @@ writes ``table4.json`` / ``table4.md`` (SafeRL and ConvRL beside the paper's Tab
 ``ablation.json`` / ``ablation.md`` (a row per variant) and the figures. A variant
 (:data:`VARIANTS`) is a learner and its options: SafeRL with each of the supervisor's
 predictions, the paper-faithful SafeRL (every departure from the paper off), SafeRL with
-one departure off, and ConvRL. Every run writes its records as it goes, so a killed
-reproduction run again with the same command goes on where each run stopped. Local workers die with the
-process that started them (however it dies), and SIGINT or SIGTERM stop every run at its
-next safe point with a checkpoint.
+one departure off, the paper-faithful SafeRL with one departure on, and ConvRL. Every run
+writes its records as it goes, so a killed reproduction run again with the same command
+goes on where each run stopped. Local workers die with the process that started them
+(however it dies), and SIGINT or SIGTERM stop every run at its next safe point with a
+checkpoint.
 """
 
 from __future__ import annotations
@@ -46,10 +47,23 @@ VARIANTS: dict[str, tuple[str, dict]] = {  # name -> (learner, options)
     "safe-ddqn-no-skip": ("safe-ddqn", {"skip_still_unsafe": False}),
     "safe-ddqn-no-n-step": ("safe-ddqn", {"n_step": 1}),  # one-step targets, as the paper's
     "safe-ddqn-credit": ("safe-ddqn", {"credit_fallback": True}),  # the fallback's outcome credited
+    # the paper-faithful SafeRL with one departure back on each
+    "safe-ddqn-paper-plus-braking-margin": (
+        "safe-ddqn",
+        {"paper_faithful": True, "supervisor": {"braking_margin": True}},
+    ),
+    "safe-ddqn-paper-plus-follower-exemption": (
+        "safe-ddqn",
+        {"paper_faithful": True, "supervisor": {"exempt_followers": True}},
+    ),
+    "safe-ddqn-paper-plus-safe-targets": ("safe-ddqn", {"paper_faithful": True, "safe_targets": True}),
+    "safe-ddqn-paper-plus-skip": ("safe-ddqn", {"paper_faithful": True, "skip_still_unsafe": True}),
+    "safe-ddqn-paper-plus-n-step": ("safe-ddqn", {"paper_faithful": True, "n_step": 10}),
     "ddqn": ("ddqn", {}),  # ConvRL
 }
 ABLATION = ("safe-ddqn", "safe-ddqn-none", "safe-ddqn-constant", "safe-ddqn-oracle", "safe-ddqn-paper", "ddqn")
 DEPARTURES = tuple(name for name in VARIANTS if name.startswith("safe-ddqn-no-"))  # one departure off each
+ADDITIONS = ("safe-ddqn-paper", *(name for name in VARIANTS if name.startswith("safe-ddqn-paper-plus-")))
 PAPER_TABLE_IV = {"safe-ddqn": {"collisions": 0, "ratio": 0.0}, "ddqn": {"collisions": 129, "ratio": 0.086}}
 PAPER_EPOCHS = 1500
 PAPER_EPSILON_DECAY = 1000
