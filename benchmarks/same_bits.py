@@ -23,12 +23,13 @@ import json
 import sys
 from pathlib import Path
 
+from mixed_traffic.learning.training import read_jsonl
+
 TIMING = frozenset({"seconds", "wall_time", "wall_s"})  # differ between any two runs
 
 
 def records(path: Path) -> list[dict]:
-    with open(path, encoding="utf-8") as handle:
-        return [{k: v for k, v in json.loads(line).items() if k not in TIMING} for line in handle if line.strip()]
+    return [{k: v for k, v in record.items() if k not in TIMING} for record in read_jsonl(path)]
 
 
 def machine(folder: Path) -> str:

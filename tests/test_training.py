@@ -247,7 +247,8 @@ def test_each_departure_variant_changes_one_setting_of_its_reference_and_each_a_
         agent, options = _asked(variant, Plan())
         return make_learner(agent, scenario, seed=0, **options).settings()
 
-    changed = [differences(settings(reference), settings(variant), "") for variant in group]
+    reference_settings = settings(reference)
+    changed = [differences(reference_settings, settings(variant), "") for variant in group]
     assert all(len(change) == 1 for change in changed), dict(zip(group, changed, strict=True))
     assert len({change[0].split(":")[0] for change in changed}) == len(group)
     assert ADDITIONS[0] == "safe-ddqn-paper" and len(ADDITIONS) == len(DEPARTURES) + 1
