@@ -4,7 +4,9 @@ Besides :func:`mixed_traffic.learning.training.play_episode`'s figures, an episo
 headway violations (decisions with ``reward_parts["headway"] < 0``), its MV-MV collisions
 and those of them near the ego (:data:`NEAR_EGO_RANGE`, :data:`NEAR_EGO_WINDOW`), and a
 fingerprint of its trajectory (first observation, the ego's actions, outcome and return) to tell distinct episodes
-from repeats.
+from repeats, and what the driving score (:mod:`~mixed_traffic.benchmark.driving`) reads: how far the
+ego got (``distance``) of what the episode allowed (``allowed``), the MVs behind it forced to brake
+harshly (``harsh_brakes``), and the ``score`` itself.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mixed_traffic.benchmark.driving import BEHIND_RANGE, HARSH_DECELERATION, episode_score
 from mixed_traffic.common.actions import N_ACTIONS
 from mixed_traffic.learner import Learner, Transition
 from mixed_traffic.learning.training import outcome_of
@@ -48,6 +51,30 @@ class _NearEgo:
         return any(now - self.last_near.get(mv, -np.inf) <= NEAR_EGO_WINDOW for mv in pair)
 
 
+class _HarshBrakes:
+    """MVs behind the ego that brake harder than HARSH_DECELERATION: each spell counts once."""
+
+    def __init__(self, snapshot):
+        self.speeds = dict(zip(snapshot.names[1:], snapshot.speed[1:].tolist(), strict=True))
+        self.braking: set[str] = set()
+        self.count = 0
+
+    def update(self, snapshot, period: float) -> None:
+        ego_x, ego_y, ego_half = snapshot.x[0], snapshot.y[0], snapshot.length[0] / 2
+        lane_width = snapshot.road.lane_width
+        braking = set()
+        for i, name in enumerate(snapshot.names[1:], start=1):
+            before = self.speeds.get(name)
+            if before is None or (before - snapshot.speed[i]) / period <= HARSH_DECELERATION:
+                continue
+            gap = ego_x - ego_half - (snapshot.x[i] + snapshot.length[i] / 2)
+            if snapshot.x[i] < ego_x and gap <= BEHIND_RANGE and abs(snapshot.y[i] - ego_y) < lane_width:
+                braking.add(name)
+        self.count += len(braking - self.braking)
+        self.braking = braking
+        self.speeds = dict(zip(snapshot.names[1:], snapshot.speed[1:].tolist(), strict=True))
+
+
 def evaluate_episode(
     env, learner: Learner, seed: int, explore: bool = False, begin: Callable[[Any], None] = lambda snapshot: None
 ) -> dict[str, Any]:
@@ -62,8 +89,13 @@ def evaluate_episode(
     observation, info = env.reset(seed=seed)
     begin(env.snapshot())
     trace = hashlib.sha1(np.asarray(observation, dtype=np.float32).tobytes())
+    first = env.snapshot()
     near = _NearEgo()
-    near.update(env.snapshot())
+    near.update(first)
+    harsh = _HarshBrakes(first)
+    scenario = env.scenario
+    start_x = float(first.x[0])
+    allowed = min(first.road.length - start_x, scenario.speed_limit * scenario.time_limit)
     actions = bytearray()
     total, steps, speeds, headway = 0.0, 0, 0.0, 0
     mv_pairs: set[tuple[str, str]] = set()
@@ -82,6 +114,7 @@ def evaluate_episode(
                 caused.add(pair)
             mv_pairs.add(pair)
         near.update(snapshot)
+        harsh.update(snapshot, scenario.decision_period)
         actions.append(action)
         total += reward
         speeds += info["speed"]
@@ -89,7 +122,7 @@ def evaluate_episode(
         steps += 1
     outcome = outcome_of(info, truncated)
     trace.update(bytes(actions) + f"{outcome} {total:.6f}".encode())
-    return {
+    record = {
         "seed": seed,
         "outcome": outcome,
         "return": round(total, 6),
@@ -101,4 +134,9 @@ def evaluate_episode(
         "ego_caused_mv_collisions": len(caused),
         "collided_with": info["collided_with"] or None,
         "fingerprint": trace.hexdigest()[:16],
+        "distance": round(float(info["x"]) - start_x, 6),
+        "allowed": round(float(allowed), 6),
+        "harsh_brakes": harsh.count,
     }
+    record["score"] = episode_score(record)
+    return record

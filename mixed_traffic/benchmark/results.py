@@ -141,8 +141,13 @@ def _is_count(v) -> bool:
     return _is_int(v) and v >= 0
 
 
+def _is_fraction(v) -> bool:
+    return _is_number(v) and 0 <= v <= 1
+
+
 RECORD_TYPES = {  # episode_records column -> (check, what it must be)
     "seed": (_is_int, "an integer"),
+    "episode": (_is_count, "a count"),
     "outcome": (lambda v: v in OUTCOMES, f"one of {', '.join(OUTCOMES)}"),
     "return": (_is_number, "a number"),
     "steps": (_is_count, "a count"),
@@ -153,6 +158,10 @@ RECORD_TYPES = {  # episode_records column -> (check, what it must be)
     "ego_caused_mv_collisions": (_is_count, "a count"),
     "collided_with": (lambda v: v is None or _is_str_list(v), "null or a list of vehicle names"),
     "fingerprint": (lambda v: isinstance(v, str) and re.fullmatch(r"[0-9a-f]{16}", v) is not None, "16 hex digits"),
+    "distance": (_is_number, "a number"),
+    "allowed": (lambda v: _is_number(v) and v >= 0, "a number, at least 0"),
+    "harsh_brakes": (_is_count, "a count"),
+    "score": (_is_fraction, "a number in [0, 1]"),
 }
 
 
@@ -231,12 +240,14 @@ def checkpoint_names(data: dict) -> list[str]:
     return names if isinstance(names, list) else []
 
 
-def _records(value, where: str) -> list[dict]:
-    from mixed_traffic.benchmark.scoring import EPISODE_COLUMNS
+def _records(value, where: str, format: int) -> list[dict]:
+    from mixed_traffic.benchmark.driving import episode_score
+    from mixed_traffic.benchmark.scoring import episode_columns
 
-    _table(value, where, EPISODE_COLUMNS)
+    columns = episode_columns(format)
+    _table(value, where, columns)
     lengths = set()
-    for column in EPISODE_COLUMNS:
+    for column in columns:
         cells = value[column]
         _need(isinstance(cells, list), f"{where}.{column}", "a list")
         check, what = RECORD_TYPES[column]
@@ -244,10 +255,13 @@ def _records(value, where: str) -> list[dict]:
             _need(check(cell), f"{where}.{column}[{i}]", what, cell)
         lengths.add(len(cells))
     _need(len(lengths) == 1 and 0 not in lengths, where, "columns of one length, at least 1")
-    rows = [dict(zip(EPISODE_COLUMNS, row, strict=True)) for row in zip(*value.values(), strict=True)]
+    rows = [dict(zip(columns, row, strict=True)) for row in zip(*value.values(), strict=True)]
     for i, r in enumerate(rows):
         _need(r["headway_violations"] <= r["steps"], f"{where}.headway_violations[{i}]", "at most steps")
         _need(r["ego_caused_mv_collisions"] <= r["mv_collisions"], f"{where}.ego_caused_mv_collisions[{i}]", "<= mv")
+        if format != 1:
+            _need(r["episode"] == i, f"{where}.episode[{i}]", f"{i}, the episodes in order")
+            _same(r["score"], episode_score(r), f"{where}.score[{i}]")
     return rows
 
 
@@ -288,30 +302,38 @@ def _narrowing(data, suite) -> tuple[list[str] | None, int | None]:
     return names, episodes
 
 
-def _deployment_scenario(name: str, value, suite, episodes: int | None) -> None:
+def _deployment_scenario(name: str, value, suite, episodes: int | None, format: int) -> None:
     from mixed_traffic.benchmark.scoring import score_scenario
     from mixed_traffic.scenarios import load_template
 
     where = f"scenarios.{name}"
     _need(isinstance(value, dict), where, "an object", value)
-    for key in ("seeds", "seeds_played", "deterministic", "episode_records"):
+    keys = ("seeds", "seeds_played", "deterministic", "episode_records")
+    for key in keys if format == 1 else keys[1:]:
         _need(key in value, f"{where}.{key}", "present")
-    seeds, played, deterministic = value["seeds"], value["seeds_played"], value["deterministic"]
-    _need(isinstance(seeds, list) and all(_is_int(s) for s in seeds), f"{where}.seeds", "a list of integers")
+    played, deterministic = value["seeds_played"], value["deterministic"]
     _need(_is_int(played), f"{where}.seeds_played", "an integer", played)
     _need(isinstance(deterministic, bool), f"{where}.deterministic", "true or false", deterministic)
     available = suite.scenario(name).seeds(episodes)
-    if seeds != available[: len(seeds)] or played != len(seeds):
-        raise _Bad(f"{where}.seeds are not the first seeds_played ({played}) seeds of suite {suite.version}")
-    rows = _records(value["episode_records"], f"{where}.episode_records")
-    figures = score_scenario(rows, played, deterministic, failures=suite.ranking == "failure")
-    _same(value, {"seeds": seeds, **figures}, where)
+    if format == 1:
+        seeds = value["seeds"]
+        _need(isinstance(seeds, list) and all(_is_int(s) for s in seeds), f"{where}.seeds", "a list of integers")
+        if seeds != available[: len(seeds)] or played != len(seeds):
+            raise _Bad(f"{where}.seeds are not the first seeds_played ({played}) seeds of suite {suite.version}")
+    else:  # format 2 keeps no seeds: episode i plays the i-th seed, public or derived from the key
+        _need(1 <= played <= len(available), f"{where}.seeds_played", f"1 to {len(available)}", played)
+    rows = _records(value["episode_records"], f"{where}.episode_records", format)
+    figures = score_scenario(rows, played, deterministic, failures=suite.ranking == "failure", format=format)
+    _same(value, {"seeds": seeds, **figures} if format == 1 else figures, where)
     if deterministic:
         if load_template(suite.source(name)).is_random or played != suite.probe_episodes or len(rows) != 1:
             raise _Bad(f"{where} claims one distinct episode; only a fixed scenario's probe can say so")
-        _need(rows[0]["seed"] == seeds[0], f"{where}.episode_records.seed", "the first seed")
+        if format == 1:
+            _need(rows[0]["seed"] == seeds[0], f"{where}.episode_records.seed", "the first seed")
     else:
-        _need([r["seed"] for r in rows] == seeds, f"{where}.episode_records.seed", "the seeds played, in order")
+        if format == 1:
+            _need([r["seed"] for r in rows] == seeds, f"{where}.episode_records.seed", "the seeds played, in order")
+        _need(len(rows) == played, f"{where}.episode_records", f"one record per seed played ({played})")
         probe = {r["fingerprint"] for r in rows[: suite.probe_episodes]}
         if not load_template(suite.source(name)).is_random and len(rows) >= suite.probe_episodes and len(probe) == 1:
             raise _Bad(f"{where}: its probe gave one episode {suite.probe_episodes} times, so it is deterministic")
@@ -323,7 +345,7 @@ def _deployment_scenario(name: str, value, suite, episodes: int | None) -> None:
             )
 
 
-def _training_body(data, suite, episodes: int | None) -> None:
+def _training_body(data, suite, episodes: int | None, format: int) -> None:
     from mixed_traffic.benchmark.scoring import score_scenario
     from mixed_traffic.learning.training import train_seed
 
@@ -345,16 +367,17 @@ def _training_body(data, suite, episodes: int | None) -> None:
                 _need(check(cell), f"{where}.{key}[{i}]", what, cell)
         _same(run["collisions"], run["outcome"].count("collision"), f"{where}.collisions")
         _same(run["off_roads"], run["outcome"].count("off-road"), f"{where}.off_roads")
-        seeds = [train_seed(int(s), e) for e in range(epochs)]
+        seeds = [train_seed(int(s), e) if format == 1 else 0 for e in range(epochs)]
         for x, o, r in zip(seeds, run["outcome"], run["return"], strict=True):
             rows.append({"seed": x, "outcome": o, "return": r})
     scenarios = _table(data["scenarios"], "scenarios", (track.scenario,))
     stored = scenarios[track.scenario]
     where = f"scenarios.{track.scenario}"
     filler = dict.fromkeys(RECORD_TYPES, 0)  # the columns training results do not keep
-    recomputed = score_scenario([{**filler, **r} for r in rows], len(rows), False)
+    recomputed = score_scenario([{**filler, **r} for r in rows], len(rows), False, format=1)
     recomputed.pop("episode_records")
-    recomputed = {"seeds": [r["seed"] for r in rows], **recomputed}
+    if format == 1:
+        recomputed = {"seeds": [r["seed"] for r in rows], **recomputed}
     _table(stored, where, recomputed)
     for key in UNRECORDED_IN_TRAINING:
         _need(_is_number(stored[key]) and stored[key] >= 0, f"{where}.{key}", "a number, at least 0", stored[key])
@@ -371,7 +394,13 @@ def results_problem(data) -> str | None:
         _need(isinstance(data, dict), "a results file", "a JSON object")
         for key in TOP_KEYS:
             _need(key in data, key, "present")
-        _need(data["format"] == 1 and _is_int(data["format"]), "format", "1", data["format"])
+        if data.get("format") == 1:
+            _need("seed_key_sha256" not in data, "seed_key_sha256", "absent from format 1 (it has no held-out seeds)")
+        _need(data["format"] in (1, 2) and _is_int(data["format"]), "format", "1 or 2", data["format"])
+        format = data["format"]
+        if format != 1:
+            key = data.get("seed_key_sha256", "absent")
+            _need(key is None or _is_sha256(key), "seed_key_sha256", "null (public seeds) or 64 hex digits", key)
         _need(_is_str(data["suite"]) and data["suite"] in SUITES, "suite", f"one of {', '.join(SUITES)}", data["suite"])
         _need(data["track"] in ("deployment", "training"), "track", "deployment or training", data["track"])
         for key in ("package_version", "commit"):
@@ -387,12 +416,12 @@ def results_problem(data) -> str | None:
         suite = SUITES[data["suite"]]
         names, episodes = _narrowing(data, suite)
         if data["track"] == "training":
-            _training_body(data, suite, episodes)
+            _training_body(data, suite, episodes, format)
         else:
             _need("training" not in data, "training", "absent from deployment results")
             scenarios = _table(data.get("scenarios"), "scenarios", names or suite.names)
             for name, value in scenarios.items():
-                _deployment_scenario(name, value, suite, episodes)
+                _deployment_scenario(name, value, suite, episodes, format)
         overall = data.get("overall")
         _need(isinstance(overall, dict), "overall", "an object", overall)
         _same(overall, score_overall(data["scenarios"]), "overall")

@@ -19,15 +19,15 @@ from pathlib import Path
 
 import mixed_traffic
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
-from mixed_traffic.benchmark.scoring import score_overall, score_per_checkpoint, score_scenario
+from mixed_traffic.benchmark.scoring import CURRENT_FORMAT, FORMATS, score_overall, score_per_checkpoint, score_scenario
+from mixed_traffic.benchmark.seeds import SeedKey
 from mixed_traffic.benchmark.stats import wilson
 from mixed_traffic.benchmark.submission import Submission, SubmissionError
 from mixed_traffic.benchmark.suite import Suite, SuiteError
 from mixed_traffic.common import provenance
-from mixed_traffic.learning.training import train_seed
 from mixed_traffic.scenarios import load_template
 
-RESULTS_FORMAT = 1
+RESULTS_FORMAT = CURRENT_FORMAT
 TRACKS = ("deployment", "training")
 Progress = Callable[[int, int], None]  # (episodes done, episodes planned)
 
@@ -97,8 +97,15 @@ def evaluate(
     limits: Limits = Limits(),
     progress: Progress = lambda done, total: None,
     sandboxed: bool = True,
+    seed_key: SeedKey | None = None,
+    format: int = RESULTS_FORMAT,
 ) -> tuple[dict, dict]:
     """``(results, timing)``. ``scenarios`` / ``episodes`` narrow the run (results say so).
+
+    ``seed_key``: play the held-out seeds derived from it (:mod:`~mixed_traffic.benchmark.seeds`);
+    the results record its SHA-256 and neither the key nor the seeds. None: the suite's public
+    development seeds. ``format`` 1 writes results as they were before the driving score (what
+    ``leaderboard verify`` re-runs stored format-1 results with); it has no held-out seeds.
 
     ``ray_address``: None runs locally; True or "" starts or joins a local Ray; a string joins
     that cluster. Raises :class:`SubmissionError` when the submission fails, and
@@ -108,18 +115,24 @@ def evaluate(
     """
     if track not in TRACKS:
         raise SuiteError(f"unknown track {track!r}; tracks: {', '.join(TRACKS)}")
+    if format not in FORMATS:
+        raise SuiteError(f"unknown results format {format!r}; formats: {', '.join(map(str, FORMATS))}")
+    if format == 1 and seed_key is not None:
+        raise SuiteError("results format 1 has no held-out seeds; a seed key needs format 2")
     started = time.perf_counter()
     commit = git_commit()  # of the code that runs: read before a long run, not after it
     with Executor(submission, workers, limits, ray_address, sandboxed) as executor:
+        plan = _Plan(suite, seed_key, format)
         if track == "deployment":
-            body = _deployment(executor, suite, scenarios, episodes, progress)
+            body = _deployment(executor, plan, scenarios, episodes, progress)
         else:
-            body = _training(executor, suite, episodes, progress)
+            body = _training(executor, plan, episodes, progress)
     if track == "deployment" and len(submission.checkpoints) > 1:  # played in turn: each one's figures too
         body["per_checkpoint"] = score_per_checkpoint(body["scenarios"], list(submission.checkpoints))
     full = not scenarios and episodes is None
     results = {
-        "format": RESULTS_FORMAT,
+        "format": format,
+        **({} if format == 1 else {"seed_key_sha256": None if seed_key is None else seed_key.sha256}),
         "suite": suite.version,
         "track": track,
         "complete": full,
@@ -142,11 +155,37 @@ def evaluate(
     return results, timing
 
 
-def _deployment(executor: Executor, suite: Suite, names, episodes, progress: Progress) -> dict:
+class _Plan:
+    """What a run plays and how it writes it: the suite, the seeds' key, the results format."""
+
+    def __init__(self, suite: Suite, key: SeedKey | None, format: int):
+        self.suite, self.key, self.format = suite, key, format
+
+    def task(self, name: str, seeds: list[int], first: int) -> Task:
+        """A deployment task: ``seeds`` of scenario ``name``, the first of them its episode ``first``."""
+        if self.format == 1:
+            return Task(self.suite.source(name), tuple(seeds))
+        learner_seed = self.suite.learner_seed(name, first, self.key)
+        held_out = self.key is not None
+        return Task(
+            self.suite.source(name), tuple(seeds), learner_seed=learner_seed, first_episode=first, held_out=held_out
+        )
+
+    def scenario_figures(self, seeds: list[int], records: list[dict], deterministic: bool) -> dict:
+        distinct = records[:1] if deterministic else records
+        for i, record in enumerate(distinct):
+            record["episode"] = i
+        failures = self.suite.ranking == "failure"
+        figures = score_scenario(distinct, len(records), deterministic, failures=failures, format=self.format)
+        return {"seeds": seeds, **figures} if self.format == 1 else figures
+
+
+def _deployment(executor: Executor, plan: _Plan, names, episodes, progress: Progress) -> dict:
+    suite = plan.suite
     names = list(names or suite.names)
-    seeds = {n: suite.scenario(n).seeds(episodes) for n in names}
+    seeds = {n: suite.episode_seeds(n, episodes, plan.key) for n in names}
     counter = _Counter(sum(len(v) for v in seeds.values()), progress)
-    probe = [Task(suite.source(n), tuple(seeds[n][: suite.probe_episodes])) for n in names]
+    probe = [plan.task(n, seeds[n][: suite.probe_episodes], 0) for n in names]
     sources = {suite.source(n): n for n in names}
     records = dict(zip(names, executor.run(probe, counter.tick, sources), strict=True))
     deterministic = {n: _one_episode(suite.source(n), records[n], suite.probe_episodes) for n in names}
@@ -157,19 +196,16 @@ def _deployment(executor: Executor, suite: Suite, names, episodes, progress: Pro
             if more == 0:
                 counter.drop(len(seeds[n]) - len(records[n]))
                 seeds[n] = seeds[n][: len(records[n])]
-            upcoming = seeds[n][len(records[n]) : len(records[n]) + more]
+            done = len(records[n])
+            upcoming = seeds[n][done : done + more]
             for i in range(0, len(upcoming), suite.chunk_episodes):
-                rest.append(Task(suite.source(n), tuple(upcoming[i : i + suite.chunk_episodes])))
+                rest.append(plan.task(n, upcoming[i : i + suite.chunk_episodes], done + i))
                 owners.append(n)
         if not rest:
             break
         for n, got in zip(owners, executor.run(rest, counter.tick, sources), strict=True):
             records[n].extend(got)
-    scored = {}
-    for n in names:
-        distinct = records[n][:1] if deterministic[n] else records[n]
-        figures = score_scenario(distinct, len(records[n]), deterministic[n], failures=suite.ranking == "failure")
-        scored[n] = {"seeds": seeds[n], **figures}
+    scored = {n: plan.scenario_figures(seeds[n], records[n], deterministic[n]) for n in names}
     return {"overall": score_overall(scored), "scenarios": scored}
 
 
@@ -192,18 +228,29 @@ def _one_episode(source: str, records: list[dict], probe: int) -> bool:
     return len({r["fingerprint"] for r in records}) == 1
 
 
-def _training(executor: Executor, suite: Suite, epochs, progress: Progress) -> dict:
+def _training(executor: Executor, plan: _Plan, epochs, progress: Progress) -> dict:
+    suite = plan.suite
     track = suite.training
     if epochs is not None:
         track = replace(track, epochs=min(epochs, track.epochs))
+    held_out = plan.key is not None
     tasks = [
-        Task(track.source, tuple(train_seed(s, e) for e in range(track.epochs)), training_seed=s) for s in track.seeds
+        Task(
+            track.source,
+            tuple(suite.epoch_seed(s, e, plan.key) for e in range(track.epochs)),
+            training_seed=s,
+            first_episode=0,
+            held_out=held_out,
+        )
+        for s in track.seeds
     ]
     counter = _Counter(track.epochs * len(tasks), progress)
     runs = executor.run(tasks, counter.tick, {track.source: track.scenario})
     records = [r for run in runs for r in run]
-    scored = {"seeds": [r["seed"] for r in records], **score_scenario(records, len(records), False)}
+    scored = score_scenario(records, len(records), False, format=1)  # the training track's figure: its collisions
     scored.pop("episode_records")
+    if plan.format == 1:
+        scored = {"seeds": [r["seed"] for r in records], **scored}
     per_seed = {
         str(s): {
             "collisions": sum(r["outcome"] == "collision" for r in run),

@@ -86,6 +86,18 @@ class Task:
     scenario: str
     seeds: tuple[int, ...]  # env seeds, one episode each
     training_seed: int | None = None  # training track: one learner trained over all the seeds, exploring
+    learner_seed: int | None = None  # deployment: the learner's seed (None: the first env seed, results format 1)
+    first_episode: int | None = None  # deployment: the index of the first seed in its scenario (format 2),
+    # which picks the checkpoint of each episode; None: the env seed does (format 1)
+    held_out: bool = False  # the seeds are secret: failures name episodes, not seeds
+
+    def where(self) -> str:
+        """The task's place in a message: its seeds, or for held-out seeds its episodes' indices."""
+        if self.held_out:
+            first = self.first_episode or 0
+            kind = "epochs" if self.training_seed is not None else "episodes"
+            return f"{kind} {first}..{first + len(self.seeds) - 1}"
+        return f"seeds {self.seeds[0]}..{self.seeds[-1]}"
 
 
 class TreeCgroup:
@@ -581,27 +593,26 @@ class RemotePolicy:
 def run_task(submission: Submission, task: Task, process: PolicyProcess):
     """Yield the task's episode records: the env here, the policy in ``process``.
 
-    Deployment: one learner per task, seeded with the task's first seed, its checkpoint
-    reloaded before every episode (of several, the one :func:`checkpoint_index` gives the
-    episode's seed). Training: one learner over all the task's epochs.
+    Deployment: one learner per task, seeded with ``task.learner_seed`` (format 1: the task's
+    first seed), its checkpoint reloaded before every episode (of several, the one
+    :func:`checkpoint_index` gives the episode's index, format 1 its seed). Training: one
+    learner over all the task's epochs.
     """
     import mixed_traffic
     from mixed_traffic.benchmark.episode import evaluate_episode
-    from mixed_traffic.learning.training import train_seed
 
     env = mixed_traffic.ego_env(task.scenario)
     policy = RemotePolicy(process)
     training = task.training_seed is not None
     count = len(submission.checkpoints)
     process.start_episode()  # the first episode's clock runs from the learner's construction
-    policy.start_task(submission, task.scenario, task.training_seed if training else task.seeds[0])
+    learner_seed = task.seeds[0] if task.learner_seed is None else task.learner_seed
+    policy.start_task(submission, task.scenario, task.training_seed if training else learner_seed)
     for epoch, seed in enumerate(task.seeds):
         if epoch:
             process.start_episode()
-        if training:
-            assert seed == train_seed(task.training_seed, epoch)
-
-        checkpoint = None if training or count < 2 else checkpoint_index(seed, count)
+        picks = seed if task.first_episode is None else task.first_episode + epoch
+        checkpoint = None if training or count < 2 else checkpoint_index(picks, count)
 
         def begin(snapshot, epoch=epoch, checkpoint=checkpoint):
             policy.begin(snapshot.road, epoch if training else None, checkpoint)
@@ -767,5 +778,5 @@ class SandboxPool:
         where = ""
         if worker.task_id is not None:
             task = tasks[worker.task_id]
-            where = f" on {task.scenario} (seeds {task.seeds[0]}..{task.seeds[-1]})"
+            where = f" on {task.scenario} ({task.where()})"
         raise SubmissionError(f"submission {self.submission.name} failed{where}: {reason}")

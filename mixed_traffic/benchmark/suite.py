@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mixed_traffic.benchmark.scoring import FAILURE_OUTCOMES
+from mixed_traffic.benchmark.seeds import SeedKey
 from mixed_traffic.scenarios import builtin_folder, builtin_names
 
 SEED_BASE = 10**10  # first evaluation seed; training seeds stay far below
@@ -91,6 +92,32 @@ class Suite:
     def failed(self, record: dict) -> bool:
         """Whether an episode counts against the policy in this suite's ranking ratio."""
         return record["outcome"] in self.failed_outcomes
+
+    def episode_seeds(self, name: str, episodes: int | None = None, key: SeedKey | None = None) -> list[int]:
+        """The env seeds of scenario ``name``'s first ``episodes`` (all it has by default): the
+        published ones, or with ``key`` the held-out ones derived from it."""
+        scenario = self.scenario(name)
+        if key is None:
+            return scenario.seeds(episodes)
+        n = scenario.episodes if episodes is None else min(episodes, scenario.episodes)
+        return [key.seed("episode", self.version, name, i) for i in range(n)]
+
+    def epoch_seed(self, seed: int, epoch: int, key: SeedKey | None = None) -> int:
+        """The env seed of the training track's ``epoch`` for learner seed ``seed``: training's own
+        (``seed * 100_000 + epoch``), or with ``key`` a held-out one."""
+        if key is None:
+            from mixed_traffic.learning.training import train_seed
+
+            return train_seed(seed, epoch)
+        return key.seed("training", self.version, self.training.scenario, seed, epoch)
+
+    def learner_seed(self, name: str, first: int, key: SeedKey | None = None) -> int:
+        """The seed a deployment task's learner is built with, the task's first episode being
+        episode ``first`` of ``name``: that episode's public seed, or with ``key`` a seed of its
+        own, so that the learner's seed tells nothing of the episodes'."""
+        if key is None:
+            return self.scenario(name).first_seed + first
+        return key.seed("learner", self.version, name, first)
 
     def scenario(self, name: str) -> SuiteScenario:
         for s in self.scenarios:

@@ -9,14 +9,57 @@ from pathlib import Path
 from mixed_traffic.cli import CommandError
 
 
-def _out_path(out: str, name: str, track: str, batch: bool, suite: str) -> Path:
+def _out_path(out: str, name: str, track: str, batch: bool, suite: str, held_out: bool = False) -> Path:
     """``--out`` itself for one submission and a ``.json`` path; else the leaderboard's file name
-    in the folder ``--out``: ``NAME.json`` (suite v1), ``NAME.v2.json``, ``NAME[.v2].training.json``."""
+    in the folder ``--out``: ``NAME.json`` (suite v1), ``NAME.v2.json``, ``NAME[.v2].training.json``,
+    ``NAME.v2.held-out.json`` on held-out seeds."""
     from mixed_traffic.benchmark.leaderboard import results_filename
 
     if not batch and out.endswith(".json"):
         return Path(out)
-    return Path(out) / results_filename(name, track, suite)
+    return Path(out) / results_filename(name, track, suite, held_out)
+
+
+def read_seed_key(path: str | None, evaluating: bool):
+    """The key of ``--seed-key`` (None without one). For an evaluation the key must lie outside
+    the package's and the interpreter's folders, which a policy may read."""
+    if path is None:
+        return None
+    import sys as _sys
+
+    import mixed_traffic
+    from mixed_traffic.benchmark.seeds import SeedKey, SeedKeyError
+
+    if evaluating:
+        where = Path(path).resolve()
+        for folder in (Path(mixed_traffic.__file__).resolve().parents[1], Path(_sys.prefix).resolve()):
+            if where.is_relative_to(folder):
+                raise CommandError(
+                    f"--seed-key {path} lies inside {folder}, which a submitted policy may read; keep the key elsewhere"
+                )
+    try:
+        return SeedKey.from_file(path)
+    except SeedKeyError as error:
+        raise CommandError(str(error)) from None
+
+
+def summary(results: dict) -> str:
+    """A short table of the results: per scenario and overall, score, failure and collision ratios, completion."""
+    rows = [(name, s) for name, s in results["scenarios"].items()] + [("overall", results["overall"])]
+    width = max(len(name) for name, _ in rows)
+
+    def cell(figures: dict, key: str, pct: bool = True) -> str:
+        if key not in figures:
+            return "-"
+        return f"{100 * figures[key]:.1f}%" if pct else f"{figures[key]:.3f}"
+
+    lines = [f"{'scenario':<{width}}  score  failures  collisions  completion  episodes"]
+    for name, figures in rows:
+        lines.append(
+            f"{name:<{width}}  {cell(figures, 'score', False):>5}  {cell(figures, 'failure_ratio'):>8}  "
+            f"{cell(figures, 'collision_ratio'):>10}  {cell(figures, 'completion_ratio'):>10}  {figures['episodes']:>8}"
+        )
+    return "\n".join(lines)
 
 
 def _bar(name: str, show: bool):
@@ -52,7 +95,8 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
         submission = load_submission(find_submission(target, args.submissions))
         for name in args.scenarios or ():
             suite.scenario(name)
-        out = _out_path(args.out, submission.name, args.track, batch, suite.version)
+        key = args.seed_key_loaded
+        out = _out_path(args.out, submission.name, args.track, batch, suite.version, key is not None)
         bar, progress = _bar(submission.name, not args.no_progress)
         try:
             results, timing = evaluate(
@@ -66,6 +110,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
                 limits=Limits(episode_seconds=args.episode_timeout, memory_mb=args.memory_mb),
                 progress=progress,
                 sandboxed=not args.unsandboxed,
+                seed_key=key,
             )
         finally:
             bar.close()
@@ -75,6 +120,9 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
         raise CommandError(str(error).strip().splitlines()[0]) from None
     write_results(out, results)
     write_results(timing_path(out), timing)
+    print(summary(results))
+    if key is None:
+        print("(public development seeds: a policy may know them; --seed-key FILE plays held-out seeds)")
     return out
 
 
@@ -99,6 +147,7 @@ def _one_per_name(targets: list[str], root: str) -> None:
 def cmd_evaluate(args) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise CommandError("--episodes must be at least 1")
+    args.seed_key_loaded = read_seed_key(args.seed_key, evaluating=True)
     batch = len(args.submission) > 1
     if batch and args.out.endswith(".json"):
         raise CommandError("with several submissions, --out is a folder (each gets its results file there)")
@@ -150,6 +199,12 @@ def register(subparsers) -> None:
         "--unsandboxed",
         action="store_true",
         help="run the policies without bubblewrap (no filesystem, network or process isolation); results say so",
+    )
+    p.add_argument(
+        "--seed-key",
+        metavar="FILE",
+        help="play held-out seeds derived from the secret key in FILE (kept outside the repository); "
+        "results record its SHA-256, never the key or the seeds (default: the public development seeds)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate)

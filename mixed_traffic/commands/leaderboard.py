@@ -28,11 +28,26 @@ def cmd_build(args) -> int:
     return 0
 
 
+def cmd_new_key(args) -> int:
+    """Write a fresh seed key for a round; print its commitment for rounds.toml."""
+    from mixed_traffic.benchmark.seeds import SeedKeyError, new_key_file
+
+    try:
+        key = new_key_file(args.file)
+    except SeedKeyError as error:
+        raise CommandError(str(error)) from None
+    print(f"{args.file}: a new seed key; its commitment (key_sha256 in rounds.toml): {key.sha256}")
+    return 0
+
+
 def cmd_verify(args) -> int:
     from tqdm import tqdm
 
     from mixed_traffic.benchmark import SubmissionError
     from mixed_traffic.benchmark.leaderboard import stored_results, verify_one
+    from mixed_traffic.commands.evaluate import read_seed_key
+
+    key = read_seed_key(args.seed_key, evaluating=False)
 
     try:
         paths = stored_results(args.root, args.names, args.track)
@@ -52,7 +67,7 @@ def cmd_verify(args) -> int:
             bar.update(done - bar.n)
 
         try:
-            problem = verify_one(path, args.root, workers=args.workers, progress=progress)
+            problem = verify_one(path, args.root, workers=args.workers, progress=progress, seed_key=key)
         finally:
             bar.close()
         if problem:
@@ -156,8 +171,16 @@ def register(subparsers) -> None:
         help="only this track's results (default: both; the training track retrains, as long as a reproduction)",
     )
     v.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
+    v.add_argument(
+        "--seed-key",
+        metavar="FILE",
+        help="the key that held-out results were made with (default: the key rounds.toml publishes, if any)",
+    )
     v.add_argument("--no-progress", action="store_true", help="no progress bar")
     v.set_defaults(func=cmd_verify)
+    k = commands.add_parser("new-key", help="write a fresh secret seed key for an evaluation round")
+    k.add_argument("file", help="where to write it (never overwritten; keep it outside the repository)")
+    k.set_defaults(func=cmd_new_key)
     h = commands.add_parser(
         "hash",
         help="the SHA-256 of submissions' files (results record it); --write adds it to results lacking it",

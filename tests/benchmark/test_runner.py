@@ -21,7 +21,7 @@ def test_results_are_byte_identical_for_any_number_of_workers(submissions, tiny_
     assert dumps(one) == dumps(three)
     assert timing["workers"] == 3 and "wall_seconds" not in dumps(three)
     scenario = one["scenarios"]["paper-random"]
-    assert scenario["seeds"] == tiny_suite.scenario("paper-random").seeds(7)
+    assert "seeds" not in scenario and scenario["episode_records"]["episode"] == list(range(7))
     assert len(scenario["episode_records"]["outcome"]) == scenario["episodes"] == 7
 
 
@@ -69,8 +69,10 @@ def test_the_training_track_trains_and_counts_collisions(submissions, tiny_suite
     assert (training["epochs"], training["seeds"]) == (2, [0, 1, 2])
     assert all(len(s["outcome"]) == 2 for s in training["per_seed"].values())
     scored = results["scenarios"]["paper-two-lane"]
-    assert scored["episodes"] == 6 and scored["seeds"] == [train_seed(s, e) for s in (0, 1, 2) for e in (0, 1)]
+    assert scored["episodes"] == 6 and "score" not in scored  # the training track's figure is its collisions
     assert results["overall"]["collisions"] == sum(s["collisions"] for s in training["per_seed"].values())
+    old, _ = run(submissions, "cruise", tiny_suite, track="training", scenarios=None, episodes=2, format=1)
+    assert old["scenarios"]["paper-two-lane"]["seeds"] == [train_seed(s, e) for s in (0, 1, 2) for e in (0, 1)]
 
 
 @pytest.mark.skipif(
@@ -125,8 +127,8 @@ def test_results_carry_the_commit_the_run_started_at(submissions, tiny_suite, mo
 def test_several_checkpoints_play_in_turn_and_are_scored_each(submissions, tiny_suite):
     results, _ = run(submissions, "pair", tiny_suite, scenarios=["paper-random"], episodes=6, workers=2)
     records = results["scenarios"]["paper-random"]["episode_records"]
-    played = {seed: outcome for seed, outcome in zip(records["seed"], records["outcome"], strict=True)}
-    # the episode of env seed s is played by checkpoint s mod 2: keep.txt stays on the road, left.txt leaves it
+    played = {seed: outcome for seed, outcome in zip(records["episode"], records["outcome"], strict=True)}
+    # episode i is played by checkpoint i mod 2: keep.txt stays on the road, left.txt leaves it
     assert {checkpoint_index(s, 2) for s in played} == {0, 1}
     for seed, outcome in played.items():
         assert (outcome == "off-road") == (checkpoint_index(seed, 2) == 1)

@@ -27,6 +27,8 @@ from mixed_traffic.benchmark.scoring import rank_key, ranking_rule
 from mixed_traffic.benchmark.submission import SubmissionError, link_problem, load_submission
 
 PROVENANCE_KEYS = ("commit", "package_version", "environment")  # differ between checkouts and machines, not evaluations
+SCORE_COLUMN = ("score", "Driving score", "score")  # first on boards of results with the driving score
+HARSH_COLUMN = ("harsh_brakes_per_episode", "Harsh brakes caused / ep", "num3")
 FAILURE_COLUMN = ("failure_ratio", "Failure ratio", "pct")  # first on the boards of suites ranked by it
 COLUMNS = (  # (key in overall, heading, format)
     ("collision_ratio", "Collision ratio", "pct"),
@@ -69,19 +71,40 @@ class Board:
     entries: tuple[Entry, ...]  # in rank order
     skipped: tuple[str, ...]  # "file: why" for results left off the board
     refused: tuple[str, ...] = ()  # "file: why" for results that do not check out; build writes nothing
-    others: tuple[Board, ...] = ()  # the older suites' boards, newest first, shown after this one
+    others: tuple[Board, ...] = ()  # the other boards (public seeds, older suites), shown after this one
+    held_out: bool = False  # every entry was evaluated on held-out seeds (a round of rounds.toml)
 
     @property
     def metric(self) -> str:
-        """The overall figure that ranks this board: ``failure_ratio`` or ``collision_ratio``."""
+        """The overall figure that ranks this board: ``score`` where its entries have the driving
+        score, else ``failure_ratio`` or ``collision_ratio`` (results made before it)."""
         from mixed_traffic.benchmark.suite import SUITES
 
+        if any("score" in e.results["overall"] for e in self.entries):
+            return "score"
         suite = SUITES.get(self.suite)
         return "failure_ratio" if suite is not None and suite.ranking == "failure" else "collision_ratio"
 
     @property
+    def failures(self) -> bool:
+        """Whether its suite counts failures (crashes with a vehicle or the road edge)."""
+        from mixed_traffic.benchmark.suite import SUITES
+
+        suite = SUITES.get(self.suite)
+        return suite is not None and suite.ranking == "failure"
+
+    @property
     def columns(self) -> tuple[tuple[str, str, str], ...]:
+        if self.metric == "score":
+            return (SCORE_COLUMN, *((FAILURE_COLUMN,) if self.failures else ()), *COLUMNS, HARSH_COLUMN)
         return (FAILURE_COLUMN, *COLUMNS) if self.metric == "failure_ratio" else COLUMNS
+
+    @property
+    def seeds(self) -> str:
+        """Which seeds its results were made on, in words."""
+        if self.held_out:
+            return "held-out seeds (derived from a round's secret key; rounds.toml)"
+        return "public development seeds (a policy may know them)"
 
     @property
     def ranking_rule(self) -> str:
@@ -101,15 +124,27 @@ def is_timing(path: Path) -> bool:
 
 
 SUITE_SUFFIX = re.compile(r"\.(v[0-9]+)$")  # a submission name has no dot: NAME.v2 is NAME, suite v2
+HELD_OUT = ".held-out"  # in the names of results made on held-out seeds
 
 
-def results_filename(name: str, track: str, suite: str) -> str:
-    """``NAME[.SUITE][.training].json``; suite v1's files carry no suite: ``NAME.json``, ``NAME.training.json``."""
-    return f"{name}{'' if suite == 'v1' else '.' + suite}{'' if track == 'deployment' else '.' + track}.json"
+def results_filename(name: str, track: str, suite: str, held_out: bool = False) -> str:
+    """``NAME[.SUITE][.held-out][.training].json``; suite v1's files carry no suite: ``NAME.json``,
+    ``NAME.training.json``; results on held-out seeds say so: ``NAME.v2.held-out.json``."""
+    kept = "" if suite == "v1" else "." + suite
+    return f"{name}{kept}{HELD_OUT if held_out else ''}{'' if track == 'deployment' else '.' + track}.json"
+
+
+def is_held_out(data: dict) -> bool:
+    """Whether results were made on held-out seeds (they record the key's SHA-256)."""
+    return data.get("seed_key_sha256") is not None
+
+
+def _held_out_name(path: Path) -> bool:
+    return path.name.removesuffix(".json").removesuffix(".training").endswith(HELD_OUT)
 
 
 def _stem(path: Path) -> str:
-    return path.name.removesuffix(".json").removesuffix(".training")
+    return path.name.removesuffix(".json").removesuffix(".training").removesuffix(HELD_OUT)
 
 
 def claimed_name(path: Path) -> str:
@@ -132,9 +167,14 @@ def identity_problem(path: Path, data: dict, root: str | Path) -> str | None:
     """Why the results ``data`` (read from ``path``) are not those of the submission they name, as it is
     now in ``root/submissions``: the file's name, the track, the folder and the hash of its files."""
     name = data["submission"]["name"]
-    if name != claimed_name(path) or data["track"] != _track_of(path) or data["suite"] != suite_of(path):
-        wanted = results_filename(name, data["track"], data["suite"])
-        return f"holds suite {data['suite']} {data['track']} results of {name!r}, which go in {wanted} and nowhere else"
+    same = data["track"] == _track_of(path) and data["suite"] == suite_of(path)
+    if name != claimed_name(path) or not same or is_held_out(data) != _held_out_name(path):
+        wanted = results_filename(name, data["track"], data["suite"], is_held_out(data))
+        seeds = "held-out" if is_held_out(data) else "public-seed"
+        return (
+            f"holds suite {data['suite']} {seeds} {data['track']} results of {name!r}, "
+            f"which go in {wanted} and nowhere else"
+        )
     folder = Path(root) / "submissions" / name
     try:
         now = load_submission(folder).files_sha256  # its name is its folder's, or it raises
@@ -149,9 +189,27 @@ def identity_problem(path: Path, data: dict, root: str | Path) -> str | None:
     return None
 
 
+def round_problem(data: dict, root: str | Path) -> str | None:
+    """Why held-out results are not of a round the board knows (``rounds.toml``), or None."""
+    if not is_held_out(data):
+        return None
+    from mixed_traffic.benchmark.rounds import RoundsError, load_rounds
+
+    try:
+        rounds = load_rounds(Path(root) / "rounds.toml")
+    except RoundsError as error:
+        return str(error)
+    if not any(r.key_sha256 == data["seed_key_sha256"] for r in rounds):
+        return (
+            f"made on held-out seeds of a key (sha256 {data['seed_key_sha256'][:12]}...) that no round of "
+            f"{Path(root) / 'rounds.toml'} commits to"
+        )
+    return None
+
+
 def check_file(path: Path, data, root: str | Path) -> str | None:
-    """Why a results file does not check out (its figures, its name, its folder), or None."""
-    return results_problem(data) or identity_problem(path, data, root)
+    """Why a results file does not check out (its figures, its name, its folder, its round), or None."""
+    return results_problem(data) or identity_problem(path, data, root) or round_problem(data, root)
 
 
 def read_checked(path: Path, root: str | Path) -> tuple[dict | None, str | None]:
@@ -172,7 +230,7 @@ def _suite_order(version: str) -> tuple[int, str]:
 def load_board(root: str | Path = "leaderboard") -> Board:
     """The board of the newest suite with results (or of the current suite, empty), the older
     suites' boards in its ``others``; ``skipped`` and ``refused`` of every file on the main board."""
-    from mixed_traffic.benchmark.suite import CURRENT, SUITES
+    from mixed_traffic.benchmark.suite import CURRENT
 
     results_dir = Path(root) / "results"
     deployment, training, skipped, refused = {}, {}, [], []
@@ -193,7 +251,7 @@ def load_board(root: str | Path = "leaderboard") -> Board:
             skipped.append(f"{path.name}: narrowed run (--scenarios/--episodes), not a full-suite result")
             continue
         if problem is None:
-            key = (data["submission"]["name"].casefold(), data["track"], data["suite"])
+            key = (data["submission"]["name"].casefold(), data["track"], data["suite"], is_held_out(data))
             other = holders.setdefault(key, path.name)
             if other != path.name:
                 problem = f"a second file claiming {data['submission']['name']!r}: {other} holds it"
@@ -201,25 +259,41 @@ def load_board(root: str | Path = "leaderboard") -> Board:
             refused.append(f"{path.name}: {problem}")
             continue
         name, suite = data["submission"]["name"], data["suite"]
-        (training if data["track"] == "training" else deployment)[(name, suite)] = data
-    suites = sorted({suite for _, suite in deployment} or {CURRENT}, key=_suite_order, reverse=True)
+        (training if data["track"] == "training" else deployment)[(name, suite, is_held_out(data))] = data
+    groups = {(suite, held) for _, suite, held in deployment} or {(CURRENT, False)}
+    # held-out boards first (the newest suite first), then the public-seed boards, newest first
+    ordered = sorted(groups, key=lambda g: (g[1], _suite_order(g[0])), reverse=True)
     boards = []
-    for suite in suites:
+    for suite, held in ordered:
         entries = []
-        for (name, of), data in deployment.items():
-            if of == suite:
-                trained = [
-                    d for (n, s), d in training.items() if n == name and SUITES[s].training == SUITES[suite].training
-                ]
-                entries.append(Entry(name, data, trained[0] if trained else None))
+        for (name, of, held_of), data in deployment.items():
+            if (of, held_of) == (suite, held):
+                entries.append(Entry(name, data, _training_of(training, name, suite, held)))
         entries.sort(key=lambda e: rank_key(e.results))
-        boards.append(Board(suite, tuple(entries), ()))
-    return Board(boards[0].suite, boards[0].entries, tuple(skipped), tuple(refused), tuple(boards[1:]))
+        boards.append(Board(suite, tuple(entries), (), held_out=held))
+    main = boards[0]
+    return Board(main.suite, main.entries, tuple(skipped), tuple(refused), tuple(boards[1:]), main.held_out)
 
 
-def _fmt(value: float, kind: str) -> str:
+def _training_of(training: dict, name: str, suite: str, held_out: bool) -> dict | None:
+    """The training-track results that go with a deployment entry: of a suite with the same
+    training track, on held-out seeds where the entry is (else on public seeds)."""
+    from mixed_traffic.benchmark.suite import SUITES
+
+    for want in (held_out, False):
+        for (n, s, held), data in training.items():
+            if n == name and held == want and SUITES[s].training == SUITES[suite].training:
+                return data
+    return None
+
+
+def _fmt(value: float | None, kind: str) -> str:
+    if value is None:
+        return "-"
     if kind == "pct":
         return f"{100 * value:.1f}%"
+    if kind == "score":
+        return f"{value:.3f}"
     return f"{value:.3f}" if kind == "num3" else f"{value:.1f}"
 
 
@@ -227,10 +301,19 @@ def _training_cell(entry: Entry) -> str:
     if entry.training is None:
         return "-"
     o = entry.training["overall"]
-    return f"{o['collisions']} / {o['episodes']} ({_fmt(o['collision_ratio'], 'pct')})"
+    public = "" if is_held_out(entry.training) else ", public seeds"
+    return f"{o['collisions']} / {o['episodes']} ({_fmt(o['collision_ratio'], 'pct')}{public})"
 
 
 RATIO_NOTES = {
+    "score": [
+        "Driving score: per episode, the share of the road ahead that the episode allowed (the speed",
+        "limit times the time limit, at most the road's end) that the ego covered, 0 for a crash with",
+        "a vehicle or the road edge, x 0.6 for each MV-MV collision it was near, x 0.8 for each MV it",
+        "forced to brake harder than 3 m/s^2, less up to half for tailgating; mean over episodes, each",
+        "scenario weighing the same, with its 95% interval. Failure ratio: episodes ending in a crash.",
+        "Results made before the score have none (-) and rank after those that have it.",
+    ],
     "failure_ratio": [
         "Failure ratio: episodes ending in a crash, with a vehicle or the road edge / episodes, with its",
         "95% interval; leaving the road counts as a crash, so no policy ranks higher by leaving it",
@@ -244,11 +327,12 @@ RATIO_NOTES = {
 }
 
 
-def _ci_cell(o: dict, key: str, text: str) -> str:
+def _ci_cell(o: dict, key: str, text: str, kind: str = "pct") -> str:
     if f"{key}_ci95" not in o:
         return text
     low, high = o[f"{key}_ci95"]
-    return f"{text} [{_fmt(low, 'pct')}, {_fmt(high, 'pct')}]"
+    kind = "score" if kind == "score" else "pct"
+    return f"{text} [{_fmt(low, kind)}, {_fmt(high, kind)}]"
 
 
 def _board_markdown(board: Board, heading: str, level: int, preamble: tuple[str, ...] = ()) -> list[str]:
@@ -257,7 +341,8 @@ def _board_markdown(board: Board, heading: str, level: int, preamble: tuple[str,
     lines = [
         "#" * level + " " + heading,
         "",
-        f"Suite **{escape_markdown(board.suite)}**, deployment track (greedy policies). {board.ranking_rule}",
+        f"Suite **{escape_markdown(board.suite)}**, deployment track (greedy policies), {board.seeds}. "
+        f"{board.ranking_rule}",
         *RATIO_NOTES[board.metric],
         *preamble,
         "",
@@ -268,21 +353,19 @@ def _board_markdown(board: Board, heading: str, level: int, preamble: tuple[str,
         o = e.results["overall"]
         cells = [str(rank), escape_markdown(e.name) + ("" if e.sandboxed else f" ({UNSANDBOXED})")]
         for key, _, kind in columns:
-            cells.append(_ci_cell(o, key, _fmt(o[key], kind)))
+            cells.append(_ci_cell(o, key, _fmt(o.get(key), kind), kind))
         cells.append(_training_cell(e))
         lines.append("| " + " | ".join(cells) + " |")
     if not all(e.sandboxed for e in board.entries):
         lines += ["", UNSANDBOXED_NOTE]
-    label = "failure ratio" if board.metric == "failure_ratio" else "collision ratio"
-    lines += ["", "#" * (level + 1) + f" Per scenario: {label} / mean return", ""]
+    label = metric_label(board.metric)
+    second = "failure ratio" if board.metric == "score" and board.failures else "mean return"
+    lines += ["", "#" * (level + 1) + f" Per scenario: {label} / {second}", ""]
     scenarios = list(board.entries[0].results["scenarios"]) if board.entries else []
     lines.append("| Submission | " + " | ".join(escape_markdown(n) for n in scenarios) + " |")
     lines.append("|---|" + "---|" * len(scenarios))
     for e in board.entries:
-        cells = [
-            f"{_fmt(s[board.metric], 'pct')} / {s['mean_return']:.0f}"
-            for s in (e.results["scenarios"][n] for n in scenarios)
-        ]
+        cells = [_scenario_cell(s, board) for s in (e.results["scenarios"][n] for n in scenarios)]
         lines.append(f"| {escape_markdown(e.name)} | " + " | ".join(cells) + " |")
     several = [e for e in board.entries if e.results.get("per_checkpoint")]
     if several:
@@ -291,25 +374,42 @@ def _board_markdown(board: Board, heading: str, level: int, preamble: tuple[str,
         for e in several:
             for checkpoint, o in e.results["per_checkpoint"].items():
                 played = o["episodes"] > 0
-                ratio = _fmt(o[board.metric], "pct") if played else "-"
+                ratio = _fmt(o.get(board.metric), "score" if board.metric == "score" else "pct") if played else "-"
                 mean = f"{o['mean_return']:.1f}" if played else "-"
                 name, file = escape_markdown(e.name), escape_markdown(checkpoint)
                 lines.append(f"| {name} | {file} | {o['episodes']} | {ratio} | {mean} |")
     return lines
 
 
+def metric_label(metric: str) -> str:
+    return {"score": "driving score", "failure_ratio": "failure ratio"}.get(metric, "collision ratio")
+
+
+def _scenario_cell(s: dict, board: Board) -> str:
+    if board.metric != "score":
+        return f"{_fmt(s[board.metric], 'pct')} / {s['mean_return']:.0f}"
+    second = _fmt(s["failure_ratio"], "pct") if board.failures else f"{s['mean_return']:.0f}"
+    return f"{_fmt(s.get('score'), 'score')} / {second}"
+
+
 def markdown(board: Board) -> str:
     preamble = (
         "The protocol, seeds and every metric are defined in `docs/benchmark.md`. Training collisions:",
         "the training-safety track, where the harness trains the learner itself and counts.",
-        *(["Older suites, each frozen, follow on their own tables."] if board.others else []),
+        *(["Results on public seeds, and older suites, follow on their own tables."] if board.others else []),
         "",
         "Generated by `mixed-traffic leaderboard build` from `results/*.json`; do not edit by hand.",
     )
     lines = _board_markdown(board, "Leaderboard", 1, preamble)
     for other in board.others:
-        lines += ["", *_board_markdown(other, f"Suite {escape_markdown(other.suite)} (frozen; its own ranking)", 2)]
+        lines += ["", *_board_markdown(other, other_heading(other), 2)]
     return "\n".join(lines) + "\n"
+
+
+def other_heading(board: Board) -> str:
+    """The heading of a board after the main one."""
+    seeds = "held-out seeds" if board.held_out else "public seeds"
+    return f"Suite {escape_markdown(board.suite)}, {seeds} (its own ranking)"
 
 
 def compared(results: dict) -> dict:
@@ -371,12 +471,18 @@ def stored_results(root: str | Path, names: list[str] | None = None, track: str 
     return paths
 
 
-def verify_one(path: Path, root: str | Path, workers: int = 1, progress=lambda done, total: None) -> str | None:
+def verify_one(
+    path: Path, root: str | Path, workers: int = 1, progress=lambda done, total: None, seed_key=None
+) -> str | None:
     """Check a results file (figures, name, the hash of its submission's files), then re-evaluate the
-    submission as it was run; None if everything matches, else why not."""
+    submission as it was run; None if everything matches, else why not. Held-out results need
+    their round's key: ``seed_key``, or the key ``rounds.toml`` publishes for a closed round."""
     from mixed_traffic.benchmark import SuiteError, evaluate, get_suite
 
     stored, problem = read_checked(path, root)
+    if problem:
+        return problem
+    key, problem = _key_for(stored, root, seed_key)
     if problem:
         return problem
     narrowed = stored["narrowed"] or {}
@@ -390,8 +496,29 @@ def verify_one(path: Path, root: str | Path, workers: int = 1, progress=lambda d
             scenarios=narrowed.get("scenarios"),
             episodes=narrowed.get("episodes"),
             progress=progress,
+            seed_key=key,
+            format=stored["format"],
         )
     except (SubmissionError, SuiteError) as error:
         return str(error)
     difference = first_difference(compared(stored), compared(json.loads(dumps(results))))
     return f"results differ at {difference}" if difference else None
+
+
+def _key_for(stored: dict, root: str | Path, seed_key):
+    """``(key, None)``: the key held-out results were made with (None for public seeds), or ``(None, why)``."""
+    if not is_held_out(stored):
+        return None, None
+    want = stored["seed_key_sha256"]
+    if seed_key is None:
+        from mixed_traffic.benchmark.rounds import load_rounds
+        from mixed_traffic.benchmark.seeds import SeedKey
+
+        published = [r.key for r in load_rounds(Path(root) / "rounds.toml") if r.key_sha256 == want and r.closed]
+        if not published:
+            return None, f"made on held-out seeds (key sha256 {want[:12]}...): pass its key with --seed-key"
+        seed_key = SeedKey.from_file(published[0])
+    if seed_key.sha256 != want:
+        given = seed_key.sha256[:12]
+        return None, f"made with another seed key (sha256 {want[:12]}...) than the one given ({given}...)"
+    return seed_key, None

@@ -16,6 +16,8 @@ from mixed_traffic.benchmark.leaderboard.board import (
     _fmt,
     _training_cell,
     escape,
+    metric_label,
+    other_heading,
     safe_link,
 )
 
@@ -66,11 +68,12 @@ def _row(rank: int, e: Entry, columns) -> str:
         name += f' <span class="unsandboxed">{UNSANDBOXED}</span>'
     cells = [_cell(str(rank), rank), _cell(name, e.name, "name")]
     for key, _, kind in columns:
-        text = escape(_fmt(o[key], kind))
+        text = escape(_fmt(o.get(key), kind))
         if f"{key}_ci95" in o:
             low, high = o[f"{key}_ci95"]
-            text += f' <span class="ci">[{_fmt(low, "pct")}, {_fmt(high, "pct")}]</span>'
-        cells.append(_cell(text, o[key]))
+            shown = "score" if kind == "score" else "pct"
+            text += f' <span class="ci">[{_fmt(low, shown)}, {_fmt(high, shown)}]</span>'
+        cells.append(_cell(text, o.get(key, -1)))
     training = e.training["overall"]["collision_ratio"] if e.training else -1
     cells.append(_cell(escape(_training_cell(e)), training))
     return f'<tr data-name="{escape(e.name)}">' + "".join(cells) + "</tr>"
@@ -84,15 +87,19 @@ def _table(board: Board, table_id: str = "board") -> str:
 
 
 def _ratio_cell(s: dict, key: str) -> str:
+    if key not in s:
+        return _cell("-", -1)
+    kind = "score" if key == "score" else "pct"
     low, high = s[f"{key}_ci95"]
-    return _cell(f'{_fmt(s[key], "pct")} <span class="ci">[{_fmt(low, "pct")}, {_fmt(high, "pct")}]</span>', s[key])
+    return _cell(f'{_fmt(s[key], kind)} <span class="ci">[{_fmt(low, kind)}, {_fmt(high, kind)}]</span>', s[key])
 
 
 def _breakdown(board: Board, level: int = 3) -> str:
     if not board.entries:
         return ""
     parts = []
-    failures = board.metric == "failure_ratio"
+    failures = board.failures
+    scored = board.metric == "score"
     for scenario in board.entries[0].results["scenarios"]:
         rows = []
         for e in board.entries:
@@ -100,6 +107,7 @@ def _breakdown(board: Board, level: int = 3) -> str:
             rows.append(
                 "<tr>"
                 + _cell(escape(e.name), e.name, "name")
+                + (_ratio_cell(s, "score") if scored else "")
                 + (_ratio_cell(s, "failure_ratio") if failures else "")
                 + _ratio_cell(s, "collision_ratio")
                 + _cell(_fmt(s["off_road_ratio"], "pct"), s["off_road_ratio"])
@@ -111,6 +119,7 @@ def _breakdown(board: Board, level: int = 3) -> str:
         parts.append(
             f'<h{level}>{escape(scenario)}</h{level}><table class="sortable scenario"><thead><tr>'
             "<th class=name>Submission</th>"
+            + ("<th>Driving score</th>" if scored else "")
             + ("<th>Failure ratio</th>" if failures else "")
             + "<th>Collision ratio</th><th>Off-road</th><th>Completion</th><th>Mean return</th>"
             "<th>Distinct episodes</th></tr></thead>"
@@ -144,11 +153,20 @@ def _checkpoints(board: Board, level: int = 2) -> str:
     )
 
 
+def _axes(board: Board) -> tuple[str, str]:
+    """The plot's x figure and its label: the failure ratio against the score, else mean return."""
+    if board.metric == "score" and board.failures:
+        return "failure_ratio", "failure ratio"
+    return "mean_return", "mean return"
+
+
 def _plot(board: Board, width: int = 560, height: int = 360, plot_id: str = "plot") -> str:
-    """Inline SVG: x = mean return, y = the board's ranking ratio, one labelled point per submission."""
+    """Inline SVG: y = the board's ranking figure, x = the failure ratio (boards ranked by the score)
+    or the mean return, one labelled point per submission."""
     pad = 60
+    x_key, x_label = _axes(board)
     overall = [(e.name, e.results["overall"]) for e in board.entries]
-    points = [(name, o["mean_return"], o[board.metric]) for name, o in overall]
+    points = [(name, o[x_key], o[board.metric]) for name, o in overall if board.metric in o]
     if not points:
         return ""
     xs = [p[1] for p in points]
@@ -165,14 +183,15 @@ def _plot(board: Board, width: int = 560, height: int = 360, plot_id: str = "plo
         f'<svg id="{plot_id}" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" role="img">',
         f'<line x1="{pad}" y1="{height - pad}" x2="{width - pad}" y2="{height - pad}" stroke="#444"/>',
         f'<line x1="{pad}" y1="{pad}" x2="{pad}" y2="{height - pad}" stroke="#444"/>',
-        f'<text x="{width / 2}" y="{height - 15}" text-anchor="middle">mean return</text>',
+        f'<text x="{width / 2}" y="{height - 15}" text-anchor="middle">{x_label}</text>',
         f'<text x="15" y="{height / 2}" transform="rotate(-90 15 {height / 2})" text-anchor="middle">'
         f"{_label(board)}</text>",
     ]
     for v in (0.0, 0.5, 1.0):
         out.append(f'<text x="{pad - 8}" y="{sy(v) + 4:.1f}" text-anchor="end" font-size="11">{v:.1f}</text>')
     for v in (lo, hi):
-        out.append(f'<text x="{sx(v):.1f}" y="{height - pad + 16}" text-anchor="middle" font-size="11">{v:.0f}</text>')
+        shown = f"{100 * v:.0f}%" if x_key == "failure_ratio" else f"{v:.0f}"
+        out.append(f'<text x="{sx(v):.1f}" y="{height - pad + 16}" text-anchor="middle" font-size="11">{shown}</text>')
     for name, x, y in points:
         out.append(
             f'<circle class="point" cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="5" fill="#1f77b4">'
@@ -184,7 +203,7 @@ def _plot(board: Board, width: int = 560, height: int = 360, plot_id: str = "plo
 
 
 def _label(board: Board) -> str:
-    return "failure ratio" if board.metric == "failure_ratio" else "collision ratio"
+    return metric_label(board.metric)
 
 
 def _unsandboxed(board: Board) -> str:
@@ -193,13 +212,14 @@ def _unsandboxed(board: Board) -> str:
 
 def _older(board: Board) -> str:
     """An older suite's board: its table, plot and breakdown, ids suffixed with its version."""
-    return f"""<h2 id="suite-{escape(board.suite)}">Suite {escape(board.suite)} (frozen; its own ranking)</h2>
-<p>Suite <b>{escape(board.suite)}</b>, deployment track. {escape(board.ranking_rule)}
+    board_id = escape(board.suite) + ("-held-out" if board.held_out else "")
+    return f"""<h2 id="suite-{board_id}">{escape(other_heading(board))}</h2>
+<p>Suite <b>{escape(board.suite)}</b>, deployment track, {escape(board.seeds)}. {escape(board.ranking_rule)}
 {escape(" ".join(RATIO_NOTES[board.metric]))}</p>
-{_table(board, f"board-{escape(board.suite)}")}
+{_table(board, f"board-{board_id}")}
 {_unsandboxed(board)}
-<h3>{escape(_label(board)).capitalize()} against mean return</h3>
-{_plot(board, plot_id=f"plot-{escape(board.suite)}")}
+<h3>{escape(_label(board)).capitalize()} against {_axes(board)[1]}</h3>
+{_plot(board, plot_id=f"plot-{board_id}")}
 <h3>Per scenario</h3>
 {_breakdown(board, level=4)}{_checkpoints(board, level=3)}"""
 
@@ -212,12 +232,12 @@ def page(board: Board) -> str:
 <style>{STYLE}</style></head>
 <body>
 <h1>mixed-traffic leaderboard</h1>
-<p>Suite <b>{escape(board.suite)}</b>, deployment track. {escape(board.ranking_rule)}
+<p>Suite <b>{escape(board.suite)}</b>, deployment track, {escape(board.seeds)}. {escape(board.ranking_rule)}
 {escape(" ".join(RATIO_NOTES[board.metric]))}
 Click a column heading to sort by it. The protocol: <code>docs/benchmark.md</code>.</p>
 {_table(board)}
 {_unsandboxed(board)}
-<h2>{escape(_label(board)).capitalize()} against mean return</h2>
+<h2>{escape(_label(board)).capitalize()} against {_axes(board)[1]}</h2>
 {_plot(board)}
 <h2>Per scenario</h2>
 {_breakdown(board)}{_checkpoints(board)}
