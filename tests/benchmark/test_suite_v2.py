@@ -40,7 +40,9 @@ def test_stored_v2_results_reproduce_on_the_first_seeds(name):
     if not path.exists():
         pytest.skip(f"no stored suite v2 results of {name}")
     old = json.loads(path.read_text(encoding="utf-8"))
-    results, _ = evaluate(load_submission(LEADERBOARD / "submissions" / name), get_suite("v2"), episodes=2)
+    results, _ = evaluate(
+        load_submission(LEADERBOARD / "submissions" / name), get_suite("v2"), episodes=2, format=old["format"]
+    )
     new = json.loads(dumps(results))
     for scenario, before in old["scenarios"].items():
         after = rows(new["scenarios"][scenario]["episode_records"])

@@ -42,7 +42,9 @@ def test_v1_plays_its_own_copies_of_the_scenario_files():
 def test_stored_v1_results_of_the_cheap_baselines_reproduce(name):
     old = stored(name)
     assert old["suite"] == "v1" and old["complete"]
-    results, _ = evaluate(load_submission(LEADERBOARD / "submissions" / name), get_suite("v1"), episodes=SEEDS)
+    results, _ = evaluate(
+        load_submission(LEADERBOARD / "submissions" / name), get_suite("v1"), episodes=SEEDS, format=old["format"]
+    )
     new = json.loads(dumps(results))
     assert set(new["scenarios"]) == set(old["scenarios"])
     for scenario, before in old["scenarios"].items():
