@@ -18,6 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import mixed_traffic
+from mixed_traffic.benchmark.journal import Journal
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
 from mixed_traffic.benchmark.scoring import CURRENT_FORMAT, FORMATS, score_overall, score_per_checkpoint, score_scenario
 from mixed_traffic.benchmark.seeds import SeedKey
@@ -36,10 +37,17 @@ class Executor:
     """Runs lists of tasks for one submission; local (:class:`SandboxPool`) or on Ray."""
 
     def __init__(
-        self, submission: Submission, workers: int, limits: Limits, ray_address: str | bool | None, sandboxed: bool
+        self,
+        submission: Submission,
+        workers: int,
+        limits: Limits,
+        ray_address: str | bool | None,
+        sandboxed: bool,
+        journal: Journal | None = None,
     ):
         self.submission, self.workers, self.limits, self.ray_address = submission, workers, limits, ray_address
         self.sandboxed = sandboxed
+        self.journal = journal
         self.pool = None
         self.cpu_seconds = 0.0  # [s] the local workers' CPU time on tasks
 
@@ -55,7 +63,26 @@ class Executor:
 
     def run(self, tasks: list[Task], on_record, names: dict[str, str] | None = None) -> list[list[dict]]:
         """The tasks' records; ``names``: the scenario name of each task's source (a suite's file),
-        so that a failure names the scenario, not the file's path."""
+        so that a failure names the scenario, not the file's path. With a journal, a task whose
+        records are all in it is not played again, and every new record is added to it."""
+        if self.journal is None:
+            return self._run(tasks, on_record, names)
+        journal = self.journal
+        cached = [journal.cached(task.seeds) for task in tasks]
+        for records in cached:
+            for record in records or ():
+                on_record(record)
+
+        def record(payload):
+            journal.add(payload)
+            on_record(payload)
+
+        fresh = iter(self._run([t for t, c in zip(tasks, cached, strict=True) if c is None], record, names))
+        return [c if c is not None else next(fresh) for c in cached]
+
+    def _run(self, tasks: list[Task], on_record, names: dict[str, str] | None) -> list[list[dict]]:
+        if not tasks:
+            return []
         try:
             if self.pool is not None:
                 return self.pool.run(tasks, on_record)
@@ -99,6 +126,7 @@ def evaluate(
     sandboxed: bool = True,
     seed_key: SeedKey | None = None,
     format: int = RESULTS_FORMAT,
+    journal: Journal | None = None,
 ) -> tuple[dict, dict]:
     """``(results, timing)``. ``scenarios`` / ``episodes`` narrow the run (results say so).
 
@@ -106,6 +134,8 @@ def evaluate(
     the results record its SHA-256 and neither the key nor the seeds. None: the suite's public
     development seeds. ``format`` 1 writes results as they were before the driving score (what
     ``leaderboard verify`` re-runs stored format-1 results with); it has no held-out seeds.
+    ``journal``: records are added to it as they arrive, and tasks it holds whole are not
+    played again (:mod:`~mixed_traffic.benchmark.journal`).
 
     ``ray_address``: None runs locally; True or "" starts or joins a local Ray; a string joins
     that cluster. Raises :class:`SubmissionError` when the submission fails, and
@@ -121,7 +151,7 @@ def evaluate(
         raise SuiteError("results format 1 has no held-out seeds; a seed key needs format 2")
     started = time.perf_counter()
     commit = git_commit()  # of the code that runs: read before a long run, not after it
-    with Executor(submission, workers, limits, ray_address, sandboxed) as executor:
+    with Executor(submission, workers, limits, ray_address, sandboxed, journal) as executor:
         plan = _Plan(suite, seed_key, format)
         if track == "deployment":
             body = _deployment(executor, plan, scenarios, episodes, progress)

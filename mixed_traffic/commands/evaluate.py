@@ -74,6 +74,27 @@ def _bar(name: str, show: bool):
     return bar, progress
 
 
+def _journal(out: Path, submission, suite, key, args):
+    """The run's journal beside its results (``--resume``: the one a killed run left)."""
+    from mixed_traffic.benchmark.journal import Journal, journal_path
+    from mixed_traffic.benchmark.runner import RESULTS_FORMAT, git_commit
+
+    run = {
+        "submission": submission.name,
+        "files_sha256": submission.files_sha256,
+        "suite": suite.version,
+        "track": args.track,
+        "format": RESULTS_FORMAT,
+        "seed_key_sha256": None if key is None else key.sha256,
+        "scenarios": args.scenarios,
+        "episodes": args.episodes,
+        "sandboxed": not args.unsandboxed,
+        "commit": git_commit(),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return Journal(journal_path(out), run, args.resume)
+
+
 def evaluate_one(target: str, args, batch: bool) -> Path:
     """Evaluate one submission and write its results; a failure raises CommandError."""
     from mixed_traffic.benchmark import (
@@ -87,6 +108,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
         timing_path,
         write_results,
     )
+    from mixed_traffic.benchmark.journal import JournalError
 
     try:
         from mixed_traffic.benchmark.suite import CURRENT
@@ -97,6 +119,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
             suite.scenario(name)
         key = args.seed_key_loaded
         out = _out_path(args.out, submission.name, args.track, batch, suite.version, key is not None)
+        journal = _journal(out, submission, suite, key, args)
         bar, progress = _bar(submission.name, not args.no_progress)
         try:
             results, timing = evaluate(
@@ -111,15 +134,20 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
                 progress=progress,
                 sandboxed=not args.unsandboxed,
                 seed_key=key,
+                journal=journal,
             )
+        except BaseException:
+            journal.close()  # kept: --resume continues from it
+            raise
         finally:
             bar.close()
-    except (SubmissionError, SuiteError) as error:
+    except (SubmissionError, SuiteError, JournalError) as error:
         raise CommandError(str(error)) from None
     except RuntimeError as error:  # ray missing, or failing to start
         raise CommandError(str(error).strip().splitlines()[0]) from None
     write_results(out, results)
     write_results(timing_path(out), timing)
+    journal.finish()
     print(summary(results))
     if key is None:
         print("(public development seeds: a policy may know them; --seed-key FILE plays held-out seeds)")
@@ -205,6 +233,11 @@ def register(subparsers) -> None:
         metavar="FILE",
         help="play held-out seeds derived from the secret key in FILE (kept outside the repository); "
         "results record its SHA-256, never the key or the seeds (default: the public development seeds)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a killed run from the records it journalled beside --out (NAME.partial.jsonl)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate)
