@@ -33,6 +33,7 @@ results then say ``"sandboxed": false``.
 from __future__ import annotations
 
 import functools
+import importlib.util
 import json
 import math
 import multiprocessing
@@ -41,8 +42,10 @@ import resource
 import select
 import shutil
 import signal
+import site
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
 from collections.abc import Callable
@@ -52,11 +55,16 @@ from pathlib import Path
 from typing import Any
 
 import mixed_traffic
-from mixed_traffic.benchmark import protocol
+from mixed_traffic.benchmark import protocol, syscalls
 from mixed_traffic.benchmark.submission import HASH_SKIPPED, Submission, SubmissionError, checkpoint_index
 
-# The policy host, from the very source tree this harness runs (not whichever one sys.path would find)
-_HOST = "import sys; sys.path.insert(0, {root!r}); from mixed_traffic.benchmark.policy_host import main; main()"
+# The policy host, from the very source tree this harness runs (not whichever one sys.path would find),
+# with the harness's site-packages and nothing else of its sys.path
+_HOST = (
+    "import site, sys; [site.addsitedir(p) for p in {sites!r}]; sys.path.insert(0, {root!r}); "
+    "from mixed_traffic.benchmark.policy_host import main; main()"
+)
+PACKAGE_PARTS = ("mixed_traffic", "mixed_traffic.agents")  # what the policy imports, beside the scenario files
 GRACE_SECONDS = 30.0  # [s] the harness waits this much longer on a worker than the worker on its policy
 SANDBOX_SUBMISSION = "/submission"  # where the policy process sees the submission's files
 
@@ -76,7 +84,14 @@ class Limits:
     memory_mb: int = 4096  # [MiB] address space of each process of the policy, and memory of all of them together
     episode_cpu_seconds: int = 120  # [s] CPU time of the policy process per episode
     processes: int = 64  # processes and threads the policy may run at once
-    file_mb: int = 64  # [MiB] largest file the policy may write, and the size of its /tmp
+    file_mb: int = 64  # [MiB] largest file the policy may write, and the size of its /tmp (and /dev/shm)
+    episode_budget_seconds: float = 10.0  # [s] wall clock per episode the run may play, on average
+    planned_episodes: int | None = None  # the most episodes the run may play (the suite's size); None: no budget
+
+    @property
+    def total_seconds(self) -> float:
+        """[s] the wall clock of the submission's whole run, from its first policy process ready."""
+        return math.inf if self.planned_episodes is None else self.planned_episodes * self.episode_budget_seconds
 
 
 @dataclass(frozen=True)
@@ -238,38 +253,92 @@ def sandbox_problem() -> str | None:
     bwrap = shutil.which("bwrap")
     if bwrap is None:
         return "bubblewrap (bwrap) is not installed (Debian/Ubuntu: apt-get install bubblewrap)"
-    argv = [bwrap, *_namespaces(), "--ro-bind", "/", "/", "--proc", "/proc", "--", "/bin/true"]
     try:
-        done = subprocess.run(argv, capture_output=True, text=True, timeout=30)
+        seccomp = syscalls.filter_fd()
+    except syscalls.FilterUnavailable as error:
+        return str(error)
+    argv = [bwrap, *_namespaces(), "--seccomp", str(seccomp), "--ro-bind", "/", "/", "--proc", "/proc", "--"]
+    try:
+        done = subprocess.run([*argv, "/bin/true"], capture_output=True, text=True, timeout=30, pass_fds=(seccomp,))
     except (OSError, subprocess.SubprocessError) as error:
         return f"bubblewrap (bwrap) cannot start: {error}"
+    finally:
+        os.close(seccomp)
     if done.returncode != 0:
         reason = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
         return f"bubblewrap (bwrap) cannot create its namespaces here: {reason[:200]}"
     return None
 
 
+@functools.cache
+def sandbox_warning() -> str | None:
+    """What the sandbox lacks here that it has elsewhere (one line), or None."""
+    if os.geteuid() != 0 and not _disables_userns():
+        return (
+            "this bubblewrap has no --disable-userns (0.8 or newer has it): the policy's seccomp filter "
+            "alone keeps it from making user namespaces"
+        )
+    return None
+
+
+@functools.cache
+def _disables_userns() -> bool:
+    try:
+        done = subprocess.run([shutil.which("bwrap") or "bwrap", "--help"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return "--disable-userns" in done.stdout + done.stderr
+
+
 def _namespaces() -> list[str]:
     if os.geteuid() == 0:  # root: no user namespace, so that the policy can run as a uid of its own
         return ["--unshare-ipc", "--unshare-pid", "--unshare-net", "--unshare-uts", "--unshare-cgroup-try"]
-    return ["--unshare-all"]
+    # not root: a user namespace of its own, in which no further one can be made
+    return ["--unshare-all", "--unshare-user", *(["--disable-userns"] if _disables_userns() else [])]
 
 
-def _readable_roots() -> list[str]:
-    """What the policy process needs to see: the Python installation, its packages, this package."""
-    paths = {sys.prefix, sys.base_prefix, sys.exec_prefix, str(Path(mixed_traffic.__file__).parent.parent)}
-    paths.update(p for p in sys.path if p and os.path.isdir(p))
-    paths.update([os.path.dirname(sys.executable), os.path.dirname(os.path.realpath(sys.executable))])
-    paths.update([os.path.realpath(p) for p in paths])
-    return sorted(p for p in paths if os.path.isdir(p))
+def _package_folders() -> list[str]:
+    """The folders of the package's parts the policy imports (the learners' and scenarios' included)."""
+    from mixed_traffic.scenarios.files import builtin_folder
+
+    folders = [str(builtin_folder())]
+    for name in PACKAGE_PARTS:
+        folders += list(importlib.util.find_spec(name).submodule_search_locations or ())
+    return folders
+
+
+def _site_folders() -> list[str]:
+    """The site-packages of the harness's environment that are on its path (third-party libraries)."""
+    return [p for p in site.getsitepackages() if p in sys.path and os.path.isdir(p)]
+
+
+def _interpreter() -> str:
+    return os.path.realpath(sys.executable)
+
+
+def policy_paths() -> list[str]:
+    """What the policy process sees of this machine, read-only, beside the system's (:data:`SYSTEM_PATHS`):
+    the interpreter, its shared library, the standard library, the environment's site-packages and
+    the package's folders. Nothing else of the harness's ``sys.path`` (the script's folder, the
+    working directory, ``PYTHONPATH``), of the repository (``.git``, ``.venv`` beyond its
+    site-packages, untracked files, run folders) or of the harness's home."""
+    paths = [_interpreter(), os.path.dirname(os.__file__), *_site_folders(), *_package_folders()]
+    if sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        library = os.path.join(sysconfig.get_config_var("LIBDIR") or "", sysconfig.get_config_var("INSTSONAME") or "")
+        paths.append(library)
+    paths += [os.path.realpath(p) for p in paths]
+    return sorted({p for p in paths if os.path.exists(p)})
+
+
+SYSTEM_PATHS = ("/usr", "/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives")
+SYSTEM_PATHS += ("/etc/localtime", "/etc/passwd", "/etc/group")
+DEVICES = ("null", "zero", "full", "random", "urandom")  # the whole of its /dev, with /dev/fd and /dev/std*
 
 
 def _bind_arguments(paths: list[str]) -> list[str]:
     """``--ro-bind`` for each path not inside another, its missing parents made traversable (0755)."""
-    args, bound, made = [], [], {"/", "/tmp"}
-    system = ["/usr", "/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives"]
-    system += ["/etc/localtime", "/etc/passwd", "/etc/group"]
-    for path in sorted(set(system) | set(paths)):
+    args, bound, made = [], [], {"/", "/tmp", "/dev"}
+    for path in sorted(set(SYSTEM_PATHS) | set(paths)):
         if not os.path.exists(path) or any(path == b or path.startswith(b.rstrip("/") + "/") for b in bound):
             continue
         parents = Path(path).parents
@@ -287,20 +356,32 @@ def _bind_arguments(paths: list[str]) -> list[str]:
     return args
 
 
-def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: int) -> list[str]:
+def _dev_arguments() -> list[str]:
+    """A read-only ``/dev`` of a few devices; ``/dev/shm`` is ``/tmp`` (one capped tmpfs for both)."""
+    args = ["--tmpfs", "/dev"]
+    for name in DEVICES:
+        args += ["--dev-bind", f"/dev/{name}", f"/dev/{name}"]
+    args += ["--symlink", "/proc/self/fd", "/dev/fd", "--symlink", "/tmp", "/dev/shm"]
+    for number, name in enumerate(("stdin", "stdout", "stderr")):
+        args += ["--symlink", f"/proc/self/fd/{number}", f"/dev/{name}"]
+    return [*args, "--remount-ro", "/dev"]
+
+
+def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: int, seccomp_fd: int) -> list[str]:
     """The ``bwrap`` command line that runs ``host`` (a command) in the policy's sandbox."""
     env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp", "LANG": "C.UTF-8", "OMP_NUM_THREADS": "1"}
     args = [shutil.which("bwrap") or "bwrap", *_namespaces(), "--die-with-parent", "--new-session", "--as-pid-1"]
     args += ["--cap-drop", "ALL"]
     if os.geteuid() == 0:
         args += ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]  # to give up root, at once
-    args += ["--hostname", "sandbox", "--clearenv", "--info-fd", str(info_fd)]
+    args += ["--hostname", "sandbox", "--clearenv", "--info-fd", str(info_fd), "--seccomp", str(seccomp_fd)]
     for key, value in env.items():
         args += ["--setenv", key, value]
     # /tmp first: a package installed under /tmp is bound over it, not hidden by it
     args += ["--perms", "1777", "--size", str(limits.file_mb * 2**20), "--tmpfs", "/tmp"]
-    args += _bind_arguments(_readable_roots())
-    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", "--dev", "/dev", "--chdir", "/tmp"]
+    args += _bind_arguments(policy_paths())
+    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", *_dev_arguments()]
+    args += ["--remount-ro", "/", "--chdir", "/tmp"]  # the root's folders, made for the binds, take no files
     return [*args, "--", *host]
 
 
@@ -339,7 +420,8 @@ class PolicyProcess:
         self._from_host, from_host = os.pipe()
         info_read, info_write = os.pipe()
         os.set_blocking(self._to_host, False)
-        host = [sys.executable, "-I", "-c", _HOST.format(root=str(Path(mixed_traffic.__file__).parent.parent))]
+        code = _HOST.format(sites=_site_folders(), root=str(Path(mixed_traffic.__file__).parent.parent))
+        host = [_interpreter(), "-I", "-S", "-c", code]
         host += ["--read-fd", str(to_host), "--write-fd", str(from_host)]
         # unsandboxed, a process count would be the user's whole count (and root has none)
         processes = limits.processes if sandboxed else 0
@@ -347,10 +429,13 @@ class PolicyProcess:
         host += ["--file-mb", str(limits.file_mb)]
         self._scratch, self._closed, self.pid = None, False, None
         self._cpu_start, self._cpu_checked = 0.0, time.monotonic()
+        passed = [to_host, from_host, info_write]  # the child's ends, closed here once it has them
         if sandboxed:
             if os.geteuid() == 0:
                 host += ["--uid", str(100_000 + os.getpid())]  # a uid of its own: its process count is its own
-            argv = sandbox_command([*host, "--submission", SANDBOX_SUBMISSION], staged, limits, info_write)
+            passed.append(syscalls.filter_fd())
+            host += ["--submission", SANDBOX_SUBMISSION]
+            argv = sandbox_command(host, staged, limits, info_write, passed[-1])
             cwd, env = "/", {}
         else:
             self._scratch = tempfile.mkdtemp(prefix="mixed-traffic-policy-")
@@ -365,20 +450,20 @@ class PolicyProcess:
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
-                pass_fds=(to_host, from_host, info_write),
+                pass_fds=passed,
                 cwd=cwd,
                 env=env,
                 start_new_session=True,
             )
         except OSError as error:
-            for fd in (to_host, from_host, info_write, info_read, self._to_host, self._from_host):
+            for fd in (*passed, info_read, self._to_host, self._from_host):
                 os.close(fd)
             if self.cgroup is not None:
                 self.cgroup.remove()
             raise PolicyError(f"its policy process could not start: {error}") from None
         finally:
             if hasattr(self, "process"):
-                for fd in (to_host, from_host, info_write):
+                for fd in passed:
                     os.close(fd)
         self._buffer = bytearray()
         try:
