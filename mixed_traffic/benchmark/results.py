@@ -15,6 +15,7 @@ import json
 import math
 import os
 import re
+import stat
 from pathlib import Path
 
 from mixed_traffic.common.fileio import atomic_write
@@ -52,11 +53,12 @@ def write_results(path: str | os.PathLike, results: dict) -> None:
 
 
 def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
-    keys = [k for k, _ in pairs]
-    for key in keys:
-        if keys.count(key) > 1:
-            raise ResultsError(f"key {key!r} appears twice in one object")
-    return dict(pairs)
+    result = dict(pairs)
+    if len(result) != len(pairs):  # linear: the first key seen twice, found with a set
+        seen: set[str] = set()
+        key = next(k for k, _ in pairs if k in seen or seen.add(k))
+        raise ResultsError(f"key {key[:80]!r} appears twice in one object")
+    return result
 
 
 def _finite(text: str) -> float:
@@ -79,11 +81,22 @@ def _no_constant(name: str):
 STRICT = dict(object_pairs_hook=_unique_keys, parse_float=_finite, parse_int=_integer, parse_constant=_no_constant)
 
 
+MAX_RESULTS_BYTES = 32 * 2**20  # [bytes] the largest results file read (a whole suite's is well under 1 MiB)
+
+
 def read_results(path: str | os.PathLike) -> dict:
     """The JSON of a results file. Raises ``json.JSONDecodeError`` for text that is not JSON and
-    :class:`ResultsError` for a duplicated key, ``NaN`` / ``Infinity``, a number out of range
-    (an integer of more than 18 digits) or absurd nesting."""
-    text = Path(path).read_text(encoding="utf-8")
+    :class:`ResultsError` for a file that is not a plain file, one of over
+    :data:`MAX_RESULTS_BYTES`, a duplicated key, ``NaN`` / ``Infinity``, a number out of range
+    (an integer of more than 18 digits) or absurd nesting. Parsing takes time linear in the size."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)  # a pipe must not block the reader
+    with os.fdopen(fd, "rb") as handle:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ResultsError("not a plain file")
+        data = handle.read(MAX_RESULTS_BYTES + 1)
+    if len(data) > MAX_RESULTS_BYTES:
+        raise ResultsError(f"over {MAX_RESULTS_BYTES // 2**20} MiB, larger than any suite's results")
+    text = data.decode("utf-8")
     try:
         return json.loads(text, **STRICT)
     except RecursionError:

@@ -108,6 +108,8 @@ def evaluate(
     """
     if track not in TRACKS:
         raise SuiteError(f"unknown track {track!r}; tracks: {', '.join(TRACKS)}")
+    if limits.planned_episodes is None:  # the run's total time budget follows from the suite's size
+        limits = replace(limits, planned_episodes=_planned_episodes(suite, track, scenarios, episodes))
     started = time.perf_counter()
     commit = git_commit()  # of the code that runs: read before a long run, not after it
     with Executor(submission, workers, limits, ray_address, sandboxed) as executor:
@@ -140,6 +142,13 @@ def evaluate(
         "sandboxed": sandboxed,
     }
     return results, timing
+
+
+def _planned_episodes(suite: Suite, track: str, names, episodes) -> int:
+    """The most episodes a run may play: every seed of its scenarios, or every epoch of the training track."""
+    if track == "training":
+        return min(episodes or suite.training.epochs, suite.training.epochs) * len(suite.training.seeds)
+    return sum(len(suite.scenario(n).seeds(episodes)) for n in names or suite.names)
 
 
 def _deployment(executor: Executor, suite: Suite, names, episodes, progress: Progress) -> dict:

@@ -43,6 +43,7 @@ import select
 import shutil
 import signal
 import site
+import stat
 import subprocess
 import sys
 import sysconfig
@@ -56,7 +57,13 @@ from typing import Any
 
 import mixed_traffic
 from mixed_traffic.benchmark import protocol, syscalls
-from mixed_traffic.benchmark.submission import HASH_SKIPPED, Submission, SubmissionError, checkpoint_index
+from mixed_traffic.benchmark.submission import (
+    HASH_SKIPPED,
+    Submission,
+    SubmissionError,
+    checkpoint_index,
+    files_sha256,
+)
 
 # The policy host, from the very source tree this harness runs (not whichever one sys.path would find),
 # with the harness's site-packages and nothing else of its sys.path
@@ -160,6 +167,22 @@ class TreeCgroup:
         script = 'for f in "$@"; do [ "$f" = -- ] && break; echo $$ > "$f" || exit 111; shift; done; shift; exec "$@"'
         return ["/bin/sh", "-c", script, "sh", *procs, "--", *argv]
 
+    def cpu_seconds(self) -> float | None:
+        """[s] CPU time of every process the group has held (cgroup v2 ``cpu.stat``, v1 ``cpuacct.usage``),
+        or None where the group counts none."""
+        for folder in self.folders:
+            try:
+                if self.v2:
+                    with open(os.path.join(folder, "cpu.stat")) as handle:
+                        fields = dict(line.split()[:2] for line in handle if len(line.split()) >= 2)
+                    return int(fields["usage_usec"]) / 1e6
+                if os.path.exists(os.path.join(folder, "cpuacct.usage")):
+                    with open(os.path.join(folder, "cpuacct.usage")) as handle:
+                        return int(handle.read()) / 1e9
+            except (OSError, ValueError, KeyError):
+                continue
+        return None
+
     def out_of_memory(self) -> bool:
         """Whether the kernel killed a process of the group for its memory limit."""
         for folder in self.folders:
@@ -244,7 +267,11 @@ def _cgroup_places() -> tuple[bool, list[str]] | None:
         if not os.access(folder, os.W_OK):
             return None
         folders.append(folder)
-    return False, folders
+    path = next((p for h, c, p in own if "cpuacct" in c.split(",")), None)  # optional: the tree's CPU time
+    mount = next((f[4] for f in mounts if f[f.index("-") + 1] == "cgroup" and "cpuacct" in f[-1].split(",")), None)
+    if path is not None and mount is not None and os.access(os.path.join(mount, path.lstrip("/")), os.W_OK):
+        folders.append(os.path.join(mount, path.lstrip("/")))
+    return False, list(dict.fromkeys(folders))
 
 
 @functools.cache
@@ -385,28 +412,43 @@ def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: i
     return [*args, "--", *host]
 
 
-def stage_submission(folder: str) -> str:
-    """A world-readable copy of the submission's files (links kept as links, never followed).
+def stage_submission(submission: Submission) -> str:
+    """A world-readable copy of the submission's files, checked against the hash it was loaded with.
 
-    ``__pycache__`` folders are left behind: they are outside the submission's hash
-    (:func:`~mixed_traffic.benchmark.submission.files_sha256`), so bytecode shipped there must
-    not run in place of the sources the hash covers.
+    Files are copied as streams, each opened without following a link; links are copied as
+    links and then refused, as is a copy whose files differ from those hashed when the folder
+    was loaded (the folder changed in between). ``__pycache__`` folders are left behind: they
+    are outside the submission's hash (:func:`~mixed_traffic.benchmark.submission.files_sha256`),
+    so bytecode shipped there must not run in place of the sources the hash covers.
     """
+    folder = submission.folder
     staged = tempfile.mkdtemp(prefix="mixed-traffic-submission-")
     target = os.path.join(staged, "files")
     try:
-        shutil.copytree(folder, target, symlinks=True, ignore=shutil.ignore_patterns(*HASH_SKIPPED))
-    except (OSError, shutil.Error) as error:
+        ignore = shutil.ignore_patterns(*HASH_SKIPPED)
+        shutil.copytree(folder, target, symlinks=True, ignore=ignore, copy_function=_copy_plain_file)
+        if files_sha256(target, max_bytes=2**62) != submission.files_sha256:
+            raise SubmissionError(f"the files of {folder} changed since it was loaded: evaluate it again")
+    except (OSError, shutil.Error, SubmissionError) as error:
         shutil.rmtree(staged, ignore_errors=True)
+        if isinstance(error, SubmissionError):
+            raise SubmissionError(str(error).replace(target, folder)) from None
         reason = str(error).strip().splitlines()[0][:200] if str(error).strip() else type(error).__name__
         raise SubmissionError(f"cannot copy the files of {folder} for its policy process: {reason}") from None
     for root, _, files in os.walk(staged):
         os.chmod(root, 0o755)
         for name in files:
-            path = os.path.join(root, name)
-            if not os.path.islink(path):
-                os.chmod(path, 0o644)
+            os.chmod(os.path.join(root, name), 0o644)
     return target
+
+
+def _copy_plain_file(source: str, target: str) -> None:
+    fd = os.open(source, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    with os.fdopen(fd, "rb") as reading:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(f"{source} is not a plain file")
+        with open(target, "wb") as writing:
+            shutil.copyfileobj(reading, writing, 2**20)
 
 
 class PolicyProcess:
@@ -509,15 +551,12 @@ class PolicyProcess:
             )
 
     def cpu_seconds(self) -> float:
-        """[s] CPU time the policy process has used (its own, not its children's)."""
-        if self.pid is None:
-            return 0.0
-        try:
-            with open(f"/proc/{self.pid}/stat", "rb") as handle:
-                fields = handle.read().rsplit(b")", 1)[1].split()
-            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-        except (OSError, ValueError, IndexError, TypeError):
-            return 0.0
+        """[s] CPU time the policy process and every process it started have used: its control
+        group's count where it has one with CPU accounting, else the sum over its process tree."""
+        counted = self.cgroup.cpu_seconds() if self.cgroup is not None else None
+        if counted is not None:
+            return counted
+        return 0.0 if self.pid is None else tree_cpu_seconds(self.pid)
 
     def request(self, message: bytes | None, expected: str):
         """Send ``message`` (a frame), return the value of the reply ``{expected: value}``."""
@@ -698,6 +737,32 @@ def run_task(submission: Submission, task: Task, process: PolicyProcess):
         yield record
 
 
+def tree_cpu_seconds(root: int) -> float:
+    """[s] CPU time of process ``root`` and of all its descendants, living or not yet reaped, with
+    what those that were reaped had used (``/proc/PID/stat``: utime, stime, cutime, cstime). In the
+    sandbox's pid namespace every orphan is adopted by the policy process, so none leaves the tree."""
+    children: dict[int, list[int]] = {}
+    ticks: dict[int, int] = {}
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat", "rb") as handle:
+                fields = handle.read().rsplit(b")", 1)[1].split()
+            ticks[int(entry.name)] = sum(int(f) for f in fields[11:15])
+            children.setdefault(int(fields[1]), []).append(int(entry.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    total, todo, seen = 0, [root], set()
+    while todo:
+        pid = todo.pop()
+        if pid not in seen:
+            seen.add(pid)
+            total += ticks.get(pid, 0)
+            todo += children.get(pid, [])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def _cpu_seconds() -> float:
     used = resource.getrusage(resource.RUSAGE_SELF)
     return used.ru_utime + used.ru_stime
@@ -776,10 +841,11 @@ class SandboxPool:
             )
         self.submission, self.limits = submission, limits
         self.context = _context()
-        self.staged = stage_submission(submission.folder)
+        self.staged = stage_submission(submission)
         args = (self.context, submission, limits, self.staged, sandboxed)
         self.workers = [_Worker(*args) for _ in range(max(1, workers))]
         self.cpu_seconds = 0.0  # [s] CPU time the workers and their policies spent on tasks
+        self.budget_end = math.inf  # the run's total wall clock ends here, counted from the first ready worker
 
     def __enter__(self) -> SandboxPool:
         return self
@@ -823,8 +889,17 @@ class SandboxPool:
     def _collect(self, tasks, results, on_record) -> int:
         """Handle what the workers sent; return how many tasks finished."""
         finished = 0
-        timeout = max(0.0, min(w.deadline for w in self.workers) - time.monotonic())
+        timeout = max(0.0, min(self.budget_end, *(w.deadline for w in self.workers)) - time.monotonic())
         ready = wait([w.conn for w in self.workers], timeout=min(timeout, 60.0))
+        if time.monotonic() > self.budget_end:
+            busy = next((w for w in self.workers if w.task_id is not None), self.workers[0])
+            limits = self.limits
+            self._fail(
+                busy,
+                tasks,
+                f"it ran past its total time budget ({limits.total_seconds:g} s: {limits.episode_budget_seconds:g} s "
+                f"for each of the {limits.planned_episodes} episodes the run may play)",
+            )
         for worker in self.workers:
             if worker.conn not in ready:
                 if time.monotonic() > worker.deadline:
@@ -836,6 +911,8 @@ class SandboxPool:
                 self._fail(worker, tasks, worker.death())
             if kind == "ready":
                 worker.ready, worker.deadline = True, math.inf  # idle: no deadline until it has a task
+                if self.budget_end == math.inf:
+                    self.budget_end = time.monotonic() + self.limits.total_seconds
             elif kind == "record":
                 results[task_id].append(payload)
                 worker.deadline = time.monotonic() + self.limits.episode_seconds + GRACE_SECONDS

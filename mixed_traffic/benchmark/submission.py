@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import hashlib
 import os
+import posixpath
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +47,10 @@ NAME_RULE = "1 to 64 ASCII letters, digits or '-', starting with a letter or dig
 LINK_SCHEMES = ("http", "https")
 MAX_CHECKPOINTS = 10  # at most the suites' probe: a fixed scenario's probe plays every checkpoint
 HASH_SKIPPED = ("__pycache__",)  # folders Python writes beside imported modules (a module.pyc elsewhere counts)
+MAX_SUBMISSION_MB = 1024  # [MiB] the most a folder's files may hold together, checkpoints included (--submission-mb)
+MAX_FILES = 10_000  # files and folders in one submission
+MAX_PATH = 1024  # [characters] of a file's path inside its folder
+MAX_TOML_BYTES = 2**20  # [bytes] of submission.toml
 
 
 class SubmissionError(ValueError):
@@ -63,6 +69,7 @@ class Submission:
     checkpoint: str | tuple[str, ...] | None  # file name inside the folder, or several played in turn
     options: dict = field(default_factory=dict)
     files_sha256: str = ""  # :func:`files_sha256` of the folder when it was loaded
+    checkpoint_sha256: tuple[str, ...] = ()  # of each checkpoint, in order, as hashed when the folder was loaded
 
     @property
     def checkpoints(self) -> tuple[str, ...]:
@@ -80,7 +87,7 @@ class Submission:
         """What results files record about the submission (no absolute paths)."""
         agent: dict[str, Any] = {"learner": self.learner} if self.learner else {"entry_point": self.entry_point}
         if self.checkpoint:
-            hashes = [hashlib.sha256((Path(self.folder) / name).read_bytes()).hexdigest() for name in self.checkpoints]
+            hashes = list(self.checkpoint_sha256)
             several = not isinstance(self.checkpoint, str)
             agent["checkpoint"] = list(self.checkpoints) if several else self.checkpoint
             agent["checkpoint_sha256"] = hashes if several else hashes[0]
@@ -124,34 +131,93 @@ def link_problem(link) -> str | None:
     return None
 
 
-def files_sha256(folder: str | Path) -> str:
+def files_sha256(folder: str | Path, max_bytes: int = MAX_SUBMISSION_MB * 2**20) -> str:
     """SHA-256 of a submission's files: of the lines ``"<sha256 of the file>  <path>\\n"``, one per
     regular file under ``folder`` (relative POSIX paths, sorted; ``__pycache__`` folders left out),
-    which is what ``sha256sum`` prints for them. Symbolic links, other special files and
-    names with control characters or backslashes raise :class:`SubmissionError`."""
-    folder = Path(folder)
-    lines = []
-    for top, dirs, files in os.walk(folder):
-        dirs[:] = [d for d in dirs if d not in HASH_SKIPPED]
-        for entry in dirs + files:
-            path = Path(top) / entry
-            rel = path.relative_to(folder).as_posix()
-            if path.is_symlink() or not (path.is_dir() or path.is_file()):
-                raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
-            if not rel.isprintable() or "\\" in rel:
-                raise SubmissionError(f"{folder}: file name {rel!r} has a control character or a backslash")
-            if path.is_file():
-                with open(path, "rb") as handle:
-                    lines.append(f"{hashlib.file_digest(handle, 'sha256').hexdigest()}  {rel}\n")
+    which is what ``sha256sum`` prints for them. Anything :func:`folder_files` refuses raises
+    :class:`SubmissionError`."""
+    return _combined(folder_files(folder, max_bytes))
+
+
+def _combined(hashes: dict[str, str]) -> str:
+    lines = sorted(f"{sha}  {rel}\n" for rel, sha in hashes.items())
     return hashlib.sha256("".join(sorted(lines, key=lambda line: line[66:])).encode()).hexdigest()
+
+
+def folder_files(folder: str | Path, max_bytes: int = MAX_SUBMISSION_MB * 2**20) -> dict[str, str]:
+    """``{relative POSIX path: sha256}`` of every regular file under ``folder``, each read as a stream.
+
+    Nothing is followed: a symbolic link anywhere, a device, pipe or socket, a name with a
+    control character or a backslash, a path of over :data:`MAX_PATH` characters, more than
+    :data:`MAX_FILES` entries, files holding more than ``max_bytes`` together, or a file or
+    folder that cannot be read each raise :class:`SubmissionError` (one line)."""
+    folder = str(folder)
+    hashes, total, count, todo = {}, 0, 0, [""]
+    while todo:
+        here = todo.pop()
+        try:
+            with os.scandir(os.path.join(folder, here)) as listing:
+                entries = sorted(listing, key=lambda entry: entry.name)
+        except OSError as error:
+            raise SubmissionError(f"{folder}: cannot list {here or '.'!r}: {error.strerror}") from None
+        for entry in entries:
+            rel = f"{here}/{entry.name}" if here else entry.name
+            if not rel.isprintable() or "\\" in rel:
+                raise SubmissionError(f"{folder}: file name {rel[:120]!r} has a control character or a backslash")
+            if len(rel) > MAX_PATH:
+                raise SubmissionError(f"{folder}: the path {rel[:60]!r}... is over {MAX_PATH} characters")
+            count += 1
+            if count > MAX_FILES:
+                raise SubmissionError(f"{folder}: more than {MAX_FILES} files and folders")
+            try:
+                mode = entry.stat(follow_symlinks=False).st_mode
+            except OSError as error:
+                raise SubmissionError(f"{folder}: cannot read {rel!r}: {error.strerror}") from None
+            if stat.S_ISDIR(mode):
+                if entry.name not in HASH_SKIPPED:
+                    todo.append(rel)
+                continue
+            if not stat.S_ISREG(mode):
+                raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
+            sha, size = _file_sha256(os.path.join(folder, rel), folder, rel)
+            total += size
+            if total > max_bytes:
+                raise SubmissionError(
+                    f"{folder}: its files hold more than {max_bytes / 2**20:g} MiB (the most a submission may hold)"
+                )
+            hashes[rel] = sha
+    return hashes
+
+
+def _file_sha256(path: str, folder: str, rel: str) -> tuple[str, int]:
+    """(sha256, bytes) of a regular file, opened without following a link or blocking on a pipe."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as error:
+        raise SubmissionError(f"{folder}: cannot read {rel!r}: {error.strerror}") from None
+    with os.fdopen(fd, "rb") as handle:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
+        try:
+            digest = hashlib.file_digest(handle, "sha256")
+        except OSError as error:
+            raise SubmissionError(f"{folder}: cannot read {rel!r}: {error.strerror}") from None
+        return digest.hexdigest(), handle.tell()
 
 
 def find_submission(name_or_path: str, root: str | Path = "leaderboard/submissions") -> Path:
     """The folder of a submission given by name (under ``root``) or by path."""
-    path = Path(name_or_path)
-    if not path.is_dir():
-        path = Path(root) / name_or_path
-    if not (path / "submission.toml").is_file():
+    try:
+        path = Path(name_or_path)
+        if not path.is_dir():
+            path = Path(root) / name_or_path
+        found = (path / "submission.toml").is_file()
+        linked = path.is_symlink()
+    except (OSError, ValueError):  # a NUL, a name too long for the filesystem
+        raise SubmissionError(f"no submission {name_or_path[:80]!r}: not a name or folder that can be read") from None
+    if linked:
+        raise SubmissionError(f"{path} is a symbolic link, not a submission's folder")
+    if not found:
         known = sorted(p.name for p in Path(root).glob("*") if (p / "submission.toml").is_file())
         raise SubmissionError(
             f"no submission {name_or_path!r}: neither it nor {path} holds a submission.toml"
@@ -160,20 +226,39 @@ def find_submission(name_or_path: str, root: str | Path = "leaderboard/submissio
     return path.resolve()
 
 
-def load_submission(folder: str | Path) -> Submission:
-    """Read and check ``folder/submission.toml``; any problem raises one-line :class:`SubmissionError`."""
-    folder = Path(folder).resolve()
-    source = folder / "submission.toml"
+def load_submission(folder: str | Path, max_bytes: int = MAX_SUBMISSION_MB * 2**20) -> Submission:
+    """Read and check ``folder/submission.toml`` and the files beside it; any problem raises one-line
+    :class:`SubmissionError`. The files are walked (and hashed) first, without following links, so
+    that nothing the folder holds is opened as anything but a plain file of at most ``max_bytes``."""
     try:
-        data = tomllib.loads(source.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SubmissionError(f"{source} does not exist") from None
+        folder = Path(folder)
+        if folder.is_symlink():
+            raise SubmissionError(f"{folder} is a symbolic link, not a submission's folder")
+        folder = folder.resolve()
+    except (OSError, ValueError) as error:
+        raise SubmissionError(f"{str(folder)[:200]!r} is not a folder that can be read: {error}") from None
+    source = folder / "submission.toml"
+    if not os.path.lexists(source):
+        raise SubmissionError(f"{source} does not exist")
+    hashes = folder_files(folder, max_bytes)
+    if "submission.toml" not in hashes:
+        raise SubmissionError(f"{source} is not a plain file")
+    try:
+        with open(source, "rb") as handle:
+            text = handle.read(MAX_TOML_BYTES + 1)
+        if len(text) > MAX_TOML_BYTES:
+            raise SubmissionError(f"{source}: over {MAX_TOML_BYTES} bytes")
+        data = tomllib.loads(text.decode("utf-8"))
+    except OSError as error:
+        raise SubmissionError(f"{source}: cannot read it: {error.strerror}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise SubmissionError(f"{source}: not valid TOML: {error}") from None
-    problem = _problem(data, folder)
+    problem = _problem(data, folder, hashes)
     if problem:
         raise SubmissionError(f"{source}: {problem}")
     agent = data["agent"]
+    checkpoint = agent.get("checkpoint")
+    checkpoints = checkpoint if isinstance(checkpoint, list) else [checkpoint] if checkpoint else []
     return Submission(
         name=data["name"],
         folder=str(folder),
@@ -182,13 +267,14 @@ def load_submission(folder: str | Path) -> Submission:
         link=data.get("link", ""),
         learner=agent.get("learner"),
         entry_point=agent.get("entry_point"),
-        checkpoint=tuple(checkpoint) if isinstance(checkpoint := agent.get("checkpoint"), list) else checkpoint,
+        checkpoint=tuple(checkpoint) if isinstance(checkpoint, list) else checkpoint,
         options=dict(agent.get("options", {})),
-        files_sha256=files_sha256(folder),
+        files_sha256=_combined(hashes),
+        checkpoint_sha256=tuple(hashes[posixpath.normpath(name)] for name in checkpoints),
     )
 
 
-def _problem(data: dict, folder: Path) -> str | None:
+def _problem(data: dict, folder: Path, files: dict[str, str]) -> str | None:
     unknown = set(data) - TOP_KEYS
     if unknown:
         return f"unknown key(s) {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(TOP_KEYS))}"
@@ -203,13 +289,13 @@ def _problem(data: dict, folder: Path) -> str | None:
     agent = data.get("agent")
     if not isinstance(agent, dict):
         return "missing [agent] table (learner = ... or entry_point = ...)"
-    problem = _agent_problem(agent, folder)
+    problem = _agent_problem(agent, folder, files)
     if problem is None and data["name"] != folder.name:
         problem = f"'name' is {data['name']!r} but the folder is {folder.name!r}: a submission's name is its folder's"
     return problem
 
 
-def _agent_problem(agent: dict, folder: Path) -> str | None:
+def _agent_problem(agent: dict, folder: Path, files: dict[str, str]) -> str | None:
     unknown = set(agent) - AGENT_KEYS
     if unknown:
         return f"unknown key(s) in [agent]: {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(AGENT_KEYS))}"
@@ -233,12 +319,13 @@ def _agent_problem(agent: dict, folder: Path) -> str | None:
         return f"[agent] a list of checkpoints holds 2 to {MAX_CHECKPOINTS} file names, got {len(names)}"
     if len(set(names)) != len(names):
         return "[agent] the list of checkpoints names a file twice"
-    outside = [name for name in names if not (folder / name).resolve().is_relative_to(folder)]
+    # Names are looked up among the files walked, never opened: no path of the submitter's reaches the filesystem
+    outside = [name for name in names if name.startswith("/") or posixpath.normpath(name).startswith("..")]
     if outside:
-        return f"[agent] checkpoint {outside[0]!r} lies outside the submission's folder"
-    missing = [name for name in names if not (folder / name).resolve().is_file()]
+        return f"[agent] checkpoint {outside[0][:80]!r} lies outside the submission's folder"
+    missing = [name for name in names if posixpath.normpath(name) not in files]
     if missing:
-        return f"checkpoint {missing[0]!r} is missing from {folder}"
+        return f"checkpoint {missing[0][:80]!r} is missing from {folder} (a checkpoint is a plain file of the folder)"
     return None
 
 

@@ -49,7 +49,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
         from mixed_traffic.benchmark.suite import CURRENT
 
         suite = get_suite(args.suite or CURRENT)
-        submission = load_submission(find_submission(target, args.submissions))
+        submission = load_submission(find_submission(target, args.submissions), args.submission_mb * 2**20)
         for name in args.scenarios or ():
             suite.scenario(name)
         out = _out_path(args.out, submission.name, args.track, batch, suite.version)
@@ -63,7 +63,11 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
                 ray_address=args.ray,
                 scenarios=args.scenarios,
                 episodes=args.episodes,
-                limits=Limits(episode_seconds=args.episode_timeout, memory_mb=args.memory_mb),
+                limits=Limits(
+                    episode_seconds=args.episode_timeout,
+                    memory_mb=args.memory_mb,
+                    episode_budget_seconds=args.episode_budget,
+                ),
                 progress=progress,
                 sandboxed=not args.unsandboxed,
             )
@@ -71,14 +75,19 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
             bar.close()
     except (SubmissionError, SuiteError) as error:
         raise CommandError(str(error)) from None
-    except RuntimeError as error:  # ray missing, or failing to start
-        raise CommandError(str(error).strip().splitlines()[0]) from None
+    except (RuntimeError, OSError, ValueError) as error:  # ray missing or failing; a folder that cannot be read
+        raise CommandError(_one_line(error)) from None
     write_results(out, results)
     write_results(timing_path(out), timing)
     return out
 
 
-def _one_per_name(targets: list[str], root: str) -> None:
+def _one_line(error: BaseException) -> str:
+    lines = str(error).strip().splitlines()
+    return lines[0][:300] if lines else type(error).__name__
+
+
+def _one_per_name(targets: list[str], root: str, max_bytes: int) -> None:
     """Refuse a batch with two submissions of one name (one would overwrite the other's results);
     a submission that does not load fails in its turn."""
     from mixed_traffic.benchmark import SubmissionError, find_submission, load_submission
@@ -87,8 +96,8 @@ def _one_per_name(targets: list[str], root: str) -> None:
     loaded = []
     for target in targets:
         try:
-            loaded.append(load_submission(find_submission(target, root)))
-        except SubmissionError:
+            loaded.append(load_submission(find_submission(target, root), max_bytes))
+        except (SubmissionError, OSError, ValueError):
             continue
     try:
         one_per_name(loaded)
@@ -99,19 +108,23 @@ def _one_per_name(targets: list[str], root: str) -> None:
 def cmd_evaluate(args) -> int:
     if args.episodes is not None and args.episodes < 1:
         raise CommandError("--episodes must be at least 1")
+    if args.submission_mb < 1 or not args.episode_budget > 0:
+        raise CommandError("--submission-mb must be at least 1 and --episode-budget more than 0")
     batch = len(args.submission) > 1
     if batch and args.out.endswith(".json"):
         raise CommandError("with several submissions, --out is a folder (each gets its results file there)")
     if batch:
-        _one_per_name(args.submission, args.submissions)
+        _one_per_name(args.submission, args.submissions, args.submission_mb * 2**20)
     if not args.unsandboxed and args.ray is None:
-        from mixed_traffic.benchmark.sandbox import sandbox_problem
+        from mixed_traffic.benchmark.sandbox import sandbox_problem, sandbox_warning
 
         if sandbox_problem():
             raise CommandError(
                 f"cannot sandbox the submissions' policies: {sandbox_problem()}; "
                 "or pass --unsandboxed to run without a sandbox (the results say so)"
             )
+        if sandbox_warning():
+            print(f"mixed-traffic: warning: {sandbox_warning()}", file=sys.stderr)
     failed = 0
     for target in args.submission:
         try:
@@ -146,6 +159,18 @@ def register(subparsers) -> None:
     p.add_argument("--submissions", default="leaderboard/submissions", help="where submission names are looked up")
     p.add_argument("--episode-timeout", type=float, default=120.0, help="[s] wall clock allowed per episode")
     p.add_argument("--memory-mb", type=int, default=4096, help="[MiB] address space of each policy process")
+    p.add_argument(
+        "--episode-budget",
+        type=float,
+        default=10.0,
+        help="[s] the run's total wall clock per episode it may play (default 10: for 7000 seeds, 70000 s)",
+    )
+    p.add_argument(
+        "--submission-mb",
+        type=int,
+        default=1024,
+        help="[MiB] the most a submission's files may hold together, checkpoints included (default 1024)",
+    )
     p.add_argument(
         "--unsandboxed",
         action="store_true",
