@@ -170,27 +170,30 @@ def folder_files(folder: str | Path, max_bytes: int = MAX_SUBMISSION_MB * 2**20)
             if count > MAX_FILES:
                 raise SubmissionError(f"{folder}: more than {MAX_FILES} files and folders")
             try:
-                mode = entry.stat(follow_symlinks=False).st_mode
+                info = entry.stat(follow_symlinks=False)
             except OSError as error:
                 raise SubmissionError(f"{folder}: cannot read {rel!r}: {error.strerror}") from None
-            if stat.S_ISDIR(mode):
+            if stat.S_ISDIR(info.st_mode):
                 if entry.name not in HASH_SKIPPED:
                     todo.append(rel)
                 continue
-            if not stat.S_ISREG(mode):
+            if not stat.S_ISREG(info.st_mode):
                 raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
-            sha, size = _file_sha256(os.path.join(folder, rel), folder, rel)
-            total += size
+            total += info.st_size
             if total > max_bytes:
                 raise SubmissionError(
                     f"{folder}: its files hold more than {max_bytes / 2**20:g} MiB (the most a submission may hold)"
                 )
+            sha, size = _file_sha256(os.path.join(folder, rel), folder, rel, info.st_size)
+            if size != info.st_size:
+                raise SubmissionError(f"{folder}: {rel!r} changed while it was read")
             hashes[rel] = sha
     return hashes
 
 
-def _file_sha256(path: str, folder: str, rel: str) -> tuple[str, int]:
-    """(sha256, bytes) of a regular file, opened without following a link or blocking on a pipe."""
+def _file_sha256(path: str, folder: str, rel: str, most: int) -> tuple[str, int]:
+    """(sha256, bytes) of a regular file, opened without following a link or blocking on a pipe;
+    reading stops past ``most`` bytes (a file that grew since it was listed)."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as error:
@@ -198,11 +201,14 @@ def _file_sha256(path: str, folder: str, rel: str) -> tuple[str, int]:
     with os.fdopen(fd, "rb") as handle:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             raise SubmissionError(f"{folder}: {rel!r} is not a plain file or folder (links are not allowed)")
+        digest, size = hashlib.sha256(), 0
         try:
-            digest = hashlib.file_digest(handle, "sha256")
+            while size <= most and (chunk := handle.read(2**20)):
+                digest.update(chunk)
+                size += len(chunk)
         except OSError as error:
             raise SubmissionError(f"{folder}: cannot read {rel!r}: {error.strerror}") from None
-        return digest.hexdigest(), handle.tell()
+        return digest.hexdigest(), size
 
 
 def find_submission(name_or_path: str, root: str | Path = "leaderboard/submissions") -> Path:
