@@ -226,7 +226,7 @@ def test_the_policy_reads_nothing_of_the_repository_nor_of_the_harnesss_path(tmp
     out = tmp_path / "reader.json"
     argv = [sys.executable, str(script / "launch.py"), "evaluate", "reader", "--submissions", str(root)]
     argv += ["--scenarios", "paper-two-lane", "--episodes", "1", "--workers", "1", "--no-progress", "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(pythonpath), os.environ.get("PYTHONPATH")]))}
     try:
         done = subprocess.run(argv, capture_output=True, text=True, timeout=600, cwd=cwd, env=env)
     finally:

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from mixed_traffic.benchmark.results import MAX_RESULTS_BYTES, ResultsError, read_results
+from mixed_traffic.benchmark import results
+from mixed_traffic.benchmark.results import ResultsError, read_results
 from mixed_traffic.benchmark.submission import SubmissionError, load_submission
 from mixed_traffic.cli import main
 
@@ -157,7 +158,7 @@ def _build(root, capsys) -> tuple[int, list[str]]:
 
 def test_build_refuses_an_oversized_or_special_results_file_with_one_line(board):
     huge = board / "results" / "cruise.json"
-    huge.write_text(huge.read_text() + " " * MAX_RESULTS_BYTES)
+    huge.write_text(huge.read_text() + " " * results.MAX_RESULTS_BYTES)
     (board / "results" / "random.json").unlink()
     os.mkfifo(board / "results" / "random.json")  # a reader that opens it waits for a writer that never comes
     cli = "import sys; from mixed_traffic.cli import main; sys.exit(main())"
