@@ -9,18 +9,22 @@ Two kinds of process, and only one of them runs submitted code:
   :mod:`~mixed_traffic.benchmark.policy_host`) imports the submission and answers, per
   decision, the ego's observation and the traffic snapshot with one action, in the
   data-only messages of :mod:`~mixed_traffic.benchmark.protocol`. It runs under
-  bubblewrap (``bwrap``): no network, a read-only view of only the system libraries, the
-  Python installation, the package and the submission's files, a private ``/tmp`` as its
-  working directory, its own pid namespace (every process it starts dies with it), and
-  limits on address space, processes, file size and open files that every process it
-  starts inherits, and, where a cgroup can be made (:class:`TreeCgroup`), one limit on the
-  memory and the processes of the whole tree. Run as root, it gives up root for a uid of
-  its own first. The submission's ``__pycache__`` folders are not copied in: bytecode
-  outside the submission's hash never runs.
+  bubblewrap (``bwrap``): no network, a read-only view of only what it must import
+  (:func:`policy_paths`: the interpreter, the standard library, the environment's
+  site-packages, the package's folders) and the submission's files, a private capped
+  ``/tmp`` as its working directory (``/dev/shm`` too), a read-only ``/dev`` of five
+  devices, its own pid namespace (every process it starts dies with it), a seccomp filter
+  (:mod:`~mixed_traffic.benchmark.syscalls`), and limits on address space, processes, file
+  size and open files that every process it starts inherits, and, where a cgroup can be
+  made (:class:`TreeCgroup`), one limit on the memory and the processes of the whole tree.
+  Run as root, it gives up root for a uid of its own first; not root, it runs in a user
+  namespace in which it can make no other. The submission's ``__pycache__`` folders are
+  not copied in: bytecode outside the submission's hash never runs.
 
 The worker holds the deadlines: a wall clock per episode (learner construction included)
-and a CPU-time limit per episode, which it reads from ``/proc`` about once a second while
-it waits; nothing the policy sends moves them. An exception in the submission, an
+and a CPU-time limit per episode for the policy's whole tree, which it reads about once a
+second while it waits; the pool holds the run's total budget. Nothing the policy sends
+moves them. An exception in the submission, an
 invalid action or message, a policy process that dies (segfault, ``os._exit``, a limit)
 or one that stops replying is a :class:`SubmissionError`: the workers and their policy
 processes are killed, the harness carries on.
@@ -89,7 +93,7 @@ class Limits:
     episode_seconds: float = 120.0  # [s] wall clock per episode (or training epoch), learner construction included
     startup_seconds: float = 300.0  # [s] wall clock for a policy process to start and import the harness
     memory_mb: int = 4096  # [MiB] address space of each process of the policy, and memory of all of them together
-    episode_cpu_seconds: int = 120  # [s] CPU time of the policy process per episode
+    episode_cpu_seconds: int = 120  # [s] CPU time of the policy's tree (its children included) per episode
     processes: int = 64  # processes and threads the policy may run at once
     file_mb: int = 64  # [MiB] largest file the policy may write, and the size of its /tmp (and /dev/shm)
     episode_budget_seconds: float = 10.0  # [s] wall clock per episode the run may play, on average
