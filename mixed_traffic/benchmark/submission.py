@@ -250,8 +250,8 @@ def load_submission(folder: str | Path, max_bytes: int = MAX_SUBMISSION_MB * 2**
     if "submission.toml" not in hashes:
         raise SubmissionError(f"{source} is not a plain file")
     try:
-        with open(source, "rb") as handle:
-            text = handle.read(MAX_TOML_BYTES + 1)
+        with os.fdopen(os.open(source, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC), "rb") as handle:
+            text = handle.read(MAX_TOML_BYTES + 1)  # a link or pipe put there since the walk fails, never blocks
         if len(text) > MAX_TOML_BYTES:
             raise SubmissionError(f"{source}: over {MAX_TOML_BYTES} bytes")
         data = tomllib.loads(text.decode("utf-8"))

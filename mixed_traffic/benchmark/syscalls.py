@@ -49,6 +49,7 @@ NAMESPACE_FLAGS = {  # clone(2) flags that make a namespace
     "CLONE_NEWNET": 0x40000000,
 }
 TIOCSTI = 0x5412  # ioctl: type characters into a terminal's input
+AF_VSOCK = 40  # sockets to the hypervisor, which no network namespace holds back
 
 
 class FilterUnavailable(RuntimeError):
@@ -83,6 +84,7 @@ def filter_program() -> bytes:
         rules.add_rule(seccomp.ERRNO(errno.EPERM), "clone", seccomp.Arg(0, seccomp.MASKED_EQ, flag, flag))
     rules.add_rule(seccomp.ERRNO(errno.ENOSYS), "clone3")
     rules.add_rule(seccomp.ERRNO(errno.EPERM), "ioctl", seccomp.Arg(1, seccomp.MASKED_EQ, 0xFFFFFFFF, TIOCSTI))
+    rules.add_rule(seccomp.ERRNO(errno.EAFNOSUPPORT), "socket", seccomp.Arg(0, seccomp.EQ, AF_VSOCK))
     with tempfile.TemporaryFile() as handle:
         rules.export_bpf(handle)
         handle.seek(0)

@@ -28,6 +28,7 @@ ATTACKS = """
 import ctypes
 import errno
 import os
+import socket
 import time
 
 from mixed_traffic.learner import Learner
@@ -149,6 +150,11 @@ class Unsharer(Learner):
             ctypes.set_errno(0)
             if libc.syscall(number, *args) >= 0 or ctypes.get_errno() != errno.EPERM:
                 worked.append(f"{name} (errno {ctypes.get_errno()})")
+        try:
+            socket.socket(40, socket.SOCK_STREAM).close()  # AF_VSOCK: to the hypervisor, past the network namespace
+            worked.append("AF_VSOCK socket")
+        except OSError:
+            pass
         made = os.system("unshare --user --map-root-user true 2>/dev/null")
         if made == 0:
             worked.append("unshare(1) --user")
