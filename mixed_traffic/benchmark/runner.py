@@ -149,6 +149,8 @@ def evaluate(
         raise SuiteError(f"unknown results format {format!r}; formats: {', '.join(map(str, FORMATS))}")
     if format == 1 and seed_key is not None:
         raise SuiteError("results format 1 has no held-out seeds; a seed key needs format 2")
+    if limits.planned_episodes is None:  # the run's total time budget follows from the suite's size
+        limits = replace(limits, planned_episodes=_planned_episodes(suite, track, scenarios, episodes))
     started = time.perf_counter()
     commit = git_commit()  # of the code that runs: read before a long run, not after it
     with Executor(submission, workers, limits, ray_address, sandboxed, journal) as executor:
@@ -183,6 +185,13 @@ def evaluate(
         "sandboxed": sandboxed,
     }
     return results, timing
+
+
+def _planned_episodes(suite: Suite, track: str, names, episodes) -> int:
+    """The most episodes a run may play: every seed of its scenarios, or every epoch of the training track."""
+    if track == "training":
+        return min(episodes or suite.training.epochs, suite.training.epochs) * len(suite.training.seeds)
+    return sum(len(suite.scenario(n).seeds(episodes)) for n in names or suite.names)
 
 
 class _Plan:

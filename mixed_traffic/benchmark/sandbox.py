@@ -9,18 +9,22 @@ Two kinds of process, and only one of them runs submitted code:
   :mod:`~mixed_traffic.benchmark.policy_host`) imports the submission and answers, per
   decision, the ego's observation and the traffic snapshot with one action, in the
   data-only messages of :mod:`~mixed_traffic.benchmark.protocol`. It runs under
-  bubblewrap (``bwrap``): no network, a read-only view of only the system libraries, the
-  Python installation, the package and the submission's files, a private ``/tmp`` as its
-  working directory, its own pid namespace (every process it starts dies with it), and
-  limits on address space, processes, file size and open files that every process it
-  starts inherits, and, where a cgroup can be made (:class:`TreeCgroup`), one limit on the
-  memory and the processes of the whole tree. Run as root, it gives up root for a uid of
-  its own first. The submission's ``__pycache__`` folders are not copied in: bytecode
-  outside the submission's hash never runs.
+  bubblewrap (``bwrap``): no network, a read-only view of only what it must import
+  (:func:`policy_paths`: the interpreter, the standard library, the environment's
+  site-packages, the package's folders) and the submission's files, a private capped
+  ``/tmp`` as its working directory (``/dev/shm`` too), a read-only ``/dev`` of five
+  devices, its own pid namespace (every process it starts dies with it), a seccomp filter
+  (:mod:`~mixed_traffic.benchmark.syscalls`), and limits on address space, processes, file
+  size and open files that every process it starts inherits, and, where a cgroup can be
+  made (:class:`TreeCgroup`), one limit on the memory and the processes of the whole tree.
+  Run as root, it gives up root for a uid of its own first; not root, it runs in a user
+  namespace in which it can make no other. The submission's ``__pycache__`` folders are
+  not copied in: bytecode outside the submission's hash never runs.
 
 The worker holds the deadlines: a wall clock per episode (learner construction included)
-and a CPU-time limit per episode, which it reads from ``/proc`` about once a second while
-it waits; nothing the policy sends moves them. An exception in the submission, an
+and a CPU-time limit per episode for the policy's whole tree, which it reads about once a
+second while it waits; the pool holds the run's total budget. Nothing the policy sends
+moves them. An exception in the submission, an
 invalid action or message, a policy process that dies (segfault, ``os._exit``, a limit)
 or one that stops replying is a :class:`SubmissionError`: the workers and their policy
 processes are killed, the harness carries on.
@@ -33,6 +37,7 @@ results then say ``"sandboxed": false``.
 from __future__ import annotations
 
 import functools
+import importlib.util
 import json
 import math
 import multiprocessing
@@ -41,8 +46,11 @@ import resource
 import select
 import shutil
 import signal
+import site
+import stat
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
 from collections.abc import Callable
@@ -52,11 +60,22 @@ from pathlib import Path
 from typing import Any
 
 import mixed_traffic
-from mixed_traffic.benchmark import protocol
-from mixed_traffic.benchmark.submission import HASH_SKIPPED, Submission, SubmissionError, checkpoint_index
+from mixed_traffic.benchmark import protocol, syscalls
+from mixed_traffic.benchmark.submission import (
+    HASH_SKIPPED,
+    Submission,
+    SubmissionError,
+    checkpoint_index,
+    files_sha256,
+)
 
-# The policy host, from the very source tree this harness runs (not whichever one sys.path would find)
-_HOST = "import sys; sys.path.insert(0, {root!r}); from mixed_traffic.benchmark.policy_host import main; main()"
+# The policy host, from the very source tree this harness runs (not whichever one sys.path would find),
+# with the harness's site-packages and nothing else of its sys.path
+_HOST = (
+    "import site, sys; [site.addsitedir(p) for p in {sites!r}]; sys.path.insert(0, {root!r}); "
+    "from mixed_traffic.benchmark.policy_host import main; main()"
+)
+PACKAGE_PARTS = ("mixed_traffic", "mixed_traffic.agents")  # what the policy imports, beside the scenario files
 GRACE_SECONDS = 30.0  # [s] the harness waits this much longer on a worker than the worker on its policy
 SANDBOX_SUBMISSION = "/submission"  # where the policy process sees the submission's files
 
@@ -74,9 +93,16 @@ class Limits:
     episode_seconds: float = 120.0  # [s] wall clock per episode (or training epoch), learner construction included
     startup_seconds: float = 300.0  # [s] wall clock for a policy process to start and import the harness
     memory_mb: int = 4096  # [MiB] address space of each process of the policy, and memory of all of them together
-    episode_cpu_seconds: int = 120  # [s] CPU time of the policy process per episode
+    episode_cpu_seconds: int = 120  # [s] CPU time of the policy's tree (its children included) per episode
     processes: int = 64  # processes and threads the policy may run at once
-    file_mb: int = 64  # [MiB] largest file the policy may write, and the size of its /tmp
+    file_mb: int = 64  # [MiB] largest file the policy may write, and the size of its /tmp (and /dev/shm)
+    episode_budget_seconds: float = 10.0  # [s] wall clock per episode the run may play, on average
+    planned_episodes: int | None = None  # the most episodes the run may play (the suite's size); None: no budget
+
+    @property
+    def total_seconds(self) -> float:
+        """[s] the wall clock of the submission's whole run, from its first policy process ready."""
+        return math.inf if self.planned_episodes is None else self.planned_episodes * self.episode_budget_seconds
 
 
 @dataclass(frozen=True)
@@ -156,6 +182,22 @@ class TreeCgroup:
         procs = [os.path.join(folder, "cgroup.procs") for folder in self.folders]
         script = 'for f in "$@"; do [ "$f" = -- ] && break; echo $$ > "$f" || exit 111; shift; done; shift; exec "$@"'
         return ["/bin/sh", "-c", script, "sh", *procs, "--", *argv]
+
+    def cpu_seconds(self) -> float | None:
+        """[s] CPU time of every process the group has held (cgroup v2 ``cpu.stat``, v1 ``cpuacct.usage``),
+        or None where the group counts none."""
+        for folder in self.folders:
+            try:
+                if self.v2:
+                    with open(os.path.join(folder, "cpu.stat")) as handle:
+                        fields = dict(line.split()[:2] for line in handle if len(line.split()) >= 2)
+                    return int(fields["usage_usec"]) / 1e6
+                if os.path.exists(os.path.join(folder, "cpuacct.usage")):
+                    with open(os.path.join(folder, "cpuacct.usage")) as handle:
+                        return int(handle.read()) / 1e9
+            except (OSError, ValueError, KeyError):
+                continue
+        return None
 
     def out_of_memory(self) -> bool:
         """Whether the kernel killed a process of the group for its memory limit."""
@@ -241,7 +283,11 @@ def _cgroup_places() -> tuple[bool, list[str]] | None:
         if not os.access(folder, os.W_OK):
             return None
         folders.append(folder)
-    return False, folders
+    path = next((p for h, c, p in own if "cpuacct" in c.split(",")), None)  # optional: the tree's CPU time
+    mount = next((f[4] for f in mounts if f[f.index("-") + 1] == "cgroup" and "cpuacct" in f[-1].split(",")), None)
+    if path is not None and mount is not None and os.access(os.path.join(mount, path.lstrip("/")), os.W_OK):
+        folders.append(os.path.join(mount, path.lstrip("/")))
+    return False, list(dict.fromkeys(folders))
 
 
 @functools.cache
@@ -250,38 +296,92 @@ def sandbox_problem() -> str | None:
     bwrap = shutil.which("bwrap")
     if bwrap is None:
         return "bubblewrap (bwrap) is not installed (Debian/Ubuntu: apt-get install bubblewrap)"
-    argv = [bwrap, *_namespaces(), "--ro-bind", "/", "/", "--proc", "/proc", "--", "/bin/true"]
     try:
-        done = subprocess.run(argv, capture_output=True, text=True, timeout=30)
+        seccomp = syscalls.filter_fd()
+    except syscalls.FilterUnavailable as error:
+        return str(error)
+    argv = [bwrap, *_namespaces(), "--seccomp", str(seccomp), "--ro-bind", "/", "/", "--proc", "/proc", "--"]
+    try:
+        done = subprocess.run([*argv, "/bin/true"], capture_output=True, text=True, timeout=30, pass_fds=(seccomp,))
     except (OSError, subprocess.SubprocessError) as error:
         return f"bubblewrap (bwrap) cannot start: {error}"
+    finally:
+        os.close(seccomp)
     if done.returncode != 0:
         reason = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
         return f"bubblewrap (bwrap) cannot create its namespaces here: {reason[:200]}"
     return None
 
 
+@functools.cache
+def sandbox_warning() -> str | None:
+    """What the sandbox lacks here that it has elsewhere (one line), or None."""
+    if os.geteuid() != 0 and not _disables_userns():
+        return (
+            "this bubblewrap has no --disable-userns (0.8 or newer has it): the policy's seccomp filter "
+            "alone keeps it from making user namespaces"
+        )
+    return None
+
+
+@functools.cache
+def _disables_userns() -> bool:
+    try:
+        done = subprocess.run([shutil.which("bwrap") or "bwrap", "--help"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return "--disable-userns" in done.stdout + done.stderr
+
+
 def _namespaces() -> list[str]:
     if os.geteuid() == 0:  # root: no user namespace, so that the policy can run as a uid of its own
         return ["--unshare-ipc", "--unshare-pid", "--unshare-net", "--unshare-uts", "--unshare-cgroup-try"]
-    return ["--unshare-all"]
+    # not root: a user namespace of its own, in which no further one can be made
+    return ["--unshare-all", "--unshare-user", *(["--disable-userns"] if _disables_userns() else [])]
 
 
-def _readable_roots() -> list[str]:
-    """What the policy process needs to see: the Python installation, its packages, this package."""
-    paths = {sys.prefix, sys.base_prefix, sys.exec_prefix, str(Path(mixed_traffic.__file__).parent.parent)}
-    paths.update(p for p in sys.path if p and os.path.isdir(p))
-    paths.update([os.path.dirname(sys.executable), os.path.dirname(os.path.realpath(sys.executable))])
-    paths.update([os.path.realpath(p) for p in paths])
-    return sorted(p for p in paths if os.path.isdir(p))
+def _package_folders() -> list[str]:
+    """The folders of the package's parts the policy imports (the learners' and scenarios' included)."""
+    from mixed_traffic.scenarios.files import builtin_folder
+
+    folders = [str(builtin_folder())]
+    for name in PACKAGE_PARTS:
+        folders += list(importlib.util.find_spec(name).submodule_search_locations or ())
+    return folders
+
+
+def _site_folders() -> list[str]:
+    """The site-packages of the harness's environment that are on its path (third-party libraries)."""
+    return [p for p in site.getsitepackages() if p in sys.path and os.path.isdir(p)]
+
+
+def _interpreter() -> str:
+    return os.path.realpath(sys.executable)
+
+
+def policy_paths() -> list[str]:
+    """What the policy process sees of this machine, read-only, beside the system's (:data:`SYSTEM_PATHS`):
+    the interpreter, its shared library, the standard library, the environment's site-packages and
+    the package's folders. Nothing else of the harness's ``sys.path`` (the script's folder, the
+    working directory, ``PYTHONPATH``), of the repository (``.git``, ``.venv`` beyond its
+    site-packages, untracked files, run folders) or of the harness's home."""
+    paths = [_interpreter(), os.path.dirname(os.__file__), *_site_folders(), *_package_folders()]
+    if sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        library = os.path.join(sysconfig.get_config_var("LIBDIR") or "", sysconfig.get_config_var("INSTSONAME") or "")
+        paths.append(library)
+    paths += [os.path.realpath(p) for p in paths]
+    return sorted({p for p in paths if os.path.exists(p)})
+
+
+SYSTEM_PATHS = ("/usr", "/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives")
+SYSTEM_PATHS += ("/etc/localtime", "/etc/passwd", "/etc/group")
+DEVICES = ("null", "zero", "full", "random", "urandom")  # the whole of its /dev, with /dev/fd and /dev/std*
 
 
 def _bind_arguments(paths: list[str]) -> list[str]:
     """``--ro-bind`` for each path not inside another, its missing parents made traversable (0755)."""
-    args, bound, made = [], [], {"/", "/tmp"}
-    system = ["/usr", "/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives"]
-    system += ["/etc/localtime", "/etc/passwd", "/etc/group"]
-    for path in sorted(set(system) | set(paths)):
+    args, bound, made = [], [], {"/", "/tmp", "/dev"}
+    for path in sorted(set(SYSTEM_PATHS) | set(paths)):
         if not os.path.exists(path) or any(path == b or path.startswith(b.rstrip("/") + "/") for b in bound):
             continue
         parents = Path(path).parents
@@ -299,45 +399,72 @@ def _bind_arguments(paths: list[str]) -> list[str]:
     return args
 
 
-def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: int) -> list[str]:
+def _dev_arguments() -> list[str]:
+    """A read-only ``/dev`` of a few devices; ``/dev/shm`` is ``/tmp`` (one capped tmpfs for both)."""
+    args = ["--tmpfs", "/dev"]
+    for name in DEVICES:
+        args += ["--dev-bind", f"/dev/{name}", f"/dev/{name}"]
+    args += ["--symlink", "/proc/self/fd", "/dev/fd", "--symlink", "/tmp", "/dev/shm"]
+    for number, name in enumerate(("stdin", "stdout", "stderr")):
+        args += ["--symlink", f"/proc/self/fd/{number}", f"/dev/{name}"]
+    return [*args, "--remount-ro", "/dev"]
+
+
+def sandbox_command(host: list[str], submission: str, limits: Limits, info_fd: int, seccomp_fd: int) -> list[str]:
     """The ``bwrap`` command line that runs ``host`` (a command) in the policy's sandbox."""
     env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "TMPDIR": "/tmp", "LANG": "C.UTF-8", "OMP_NUM_THREADS": "1"}
     args = [shutil.which("bwrap") or "bwrap", *_namespaces(), "--die-with-parent", "--new-session", "--as-pid-1"]
     args += ["--cap-drop", "ALL"]
     if os.geteuid() == 0:
         args += ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]  # to give up root, at once
-    args += ["--hostname", "sandbox", "--clearenv", "--info-fd", str(info_fd)]
+    args += ["--hostname", "sandbox", "--clearenv", "--info-fd", str(info_fd), "--seccomp", str(seccomp_fd)]
     for key, value in env.items():
         args += ["--setenv", key, value]
     # /tmp first: a package installed under /tmp is bound over it, not hidden by it
     args += ["--perms", "1777", "--size", str(limits.file_mb * 2**20), "--tmpfs", "/tmp"]
-    args += _bind_arguments(_readable_roots())
-    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", "--dev", "/dev", "--chdir", "/tmp"]
+    args += _bind_arguments(policy_paths())
+    args += ["--ro-bind", submission, SANDBOX_SUBMISSION, "--proc", "/proc", *_dev_arguments()]
+    args += ["--remount-ro", "/", "--chdir", "/tmp"]  # the root's folders, made for the binds, take no files
     return [*args, "--", *host]
 
 
-def stage_submission(folder: str) -> str:
-    """A world-readable copy of the submission's files (links kept as links, never followed).
+def stage_submission(submission: Submission) -> str:
+    """A world-readable copy of the submission's files, checked against the hash it was loaded with.
 
-    ``__pycache__`` folders are left behind: they are outside the submission's hash
-    (:func:`~mixed_traffic.benchmark.submission.files_sha256`), so bytecode shipped there must
-    not run in place of the sources the hash covers.
+    Files are copied as streams, each opened without following a link; links are copied as
+    links and then refused, as is a copy whose files differ from those hashed when the folder
+    was loaded (the folder changed in between). ``__pycache__`` folders are left behind: they
+    are outside the submission's hash (:func:`~mixed_traffic.benchmark.submission.files_sha256`),
+    so bytecode shipped there must not run in place of the sources the hash covers.
     """
+    folder = submission.folder
     staged = tempfile.mkdtemp(prefix="mixed-traffic-submission-")
     target = os.path.join(staged, "files")
     try:
-        shutil.copytree(folder, target, symlinks=True, ignore=shutil.ignore_patterns(*HASH_SKIPPED))
-    except (OSError, shutil.Error) as error:
+        ignore = shutil.ignore_patterns(*HASH_SKIPPED)
+        shutil.copytree(folder, target, symlinks=True, ignore=ignore, copy_function=_copy_plain_file)
+        if files_sha256(target, max_bytes=2**62) != submission.files_sha256:
+            raise SubmissionError(f"the files of {folder} changed since it was loaded: evaluate it again")
+    except (OSError, shutil.Error, SubmissionError) as error:
         shutil.rmtree(staged, ignore_errors=True)
+        if isinstance(error, SubmissionError):
+            raise SubmissionError(str(error).replace(target, folder)) from None
         reason = str(error).strip().splitlines()[0][:200] if str(error).strip() else type(error).__name__
         raise SubmissionError(f"cannot copy the files of {folder} for its policy process: {reason}") from None
     for root, _, files in os.walk(staged):
         os.chmod(root, 0o755)
         for name in files:
-            path = os.path.join(root, name)
-            if not os.path.islink(path):
-                os.chmod(path, 0o644)
+            os.chmod(os.path.join(root, name), 0o644)
     return target
+
+
+def _copy_plain_file(source: str, target: str) -> None:
+    fd = os.open(source, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    with os.fdopen(fd, "rb") as reading:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(f"{source} is not a plain file")
+        with open(target, "wb") as writing:
+            shutil.copyfileobj(reading, writing, 2**20)
 
 
 class PolicyProcess:
@@ -351,7 +478,8 @@ class PolicyProcess:
         self._from_host, from_host = os.pipe()
         info_read, info_write = os.pipe()
         os.set_blocking(self._to_host, False)
-        host = [sys.executable, "-I", "-c", _HOST.format(root=str(Path(mixed_traffic.__file__).parent.parent))]
+        code = _HOST.format(sites=_site_folders(), root=str(Path(mixed_traffic.__file__).parent.parent))
+        host = [_interpreter(), "-I", "-S", "-c", code]
         host += ["--read-fd", str(to_host), "--write-fd", str(from_host)]
         # unsandboxed, a process count would be the user's whole count (and root has none)
         processes = limits.processes if sandboxed else 0
@@ -359,10 +487,13 @@ class PolicyProcess:
         host += ["--file-mb", str(limits.file_mb)]
         self._scratch, self._closed, self.pid = None, False, None
         self._cpu_start, self._cpu_checked = 0.0, time.monotonic()
+        passed = [to_host, from_host, info_write]  # the child's ends, closed here once it has them
         if sandboxed:
             if os.geteuid() == 0:
                 host += ["--uid", str(100_000 + os.getpid())]  # a uid of its own: its process count is its own
-            argv = sandbox_command([*host, "--submission", SANDBOX_SUBMISSION], staged, limits, info_write)
+            passed.append(syscalls.filter_fd())
+            host += ["--submission", SANDBOX_SUBMISSION]
+            argv = sandbox_command(host, staged, limits, info_write, passed[-1])
             cwd, env = "/", {}
         else:
             self._scratch = tempfile.mkdtemp(prefix="mixed-traffic-policy-")
@@ -377,20 +508,20 @@ class PolicyProcess:
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
-                pass_fds=(to_host, from_host, info_write),
+                pass_fds=passed,
                 cwd=cwd,
                 env=env,
                 start_new_session=True,
             )
         except OSError as error:
-            for fd in (to_host, from_host, info_write, info_read, self._to_host, self._from_host):
+            for fd in (*passed, info_read, self._to_host, self._from_host):
                 os.close(fd)
             if self.cgroup is not None:
                 self.cgroup.remove()
             raise PolicyError(f"its policy process could not start: {error}") from None
         finally:
             if hasattr(self, "process"):
-                for fd in (to_host, from_host, info_write):
+                for fd in passed:
                     os.close(fd)
         self._buffer = bytearray()
         try:
@@ -436,15 +567,12 @@ class PolicyProcess:
             )
 
     def cpu_seconds(self) -> float:
-        """[s] CPU time the policy process has used (its own, not its children's)."""
-        if self.pid is None:
-            return 0.0
-        try:
-            with open(f"/proc/{self.pid}/stat", "rb") as handle:
-                fields = handle.read().rsplit(b")", 1)[1].split()
-            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-        except (OSError, ValueError, IndexError, TypeError):
-            return 0.0
+        """[s] CPU time the policy process and every process it started have used: its control
+        group's count where it has one with CPU accounting, else the sum over its process tree."""
+        counted = self.cgroup.cpu_seconds() if self.cgroup is not None else None
+        if counted is not None:
+            return counted
+        return 0.0 if self.pid is None else tree_cpu_seconds(self.pid)
 
     def request(self, message: bytes | None, expected: str):
         """Send ``message`` (a frame), return the value of the reply ``{expected: value}``."""
@@ -624,6 +752,32 @@ def run_task(submission: Submission, task: Task, process: PolicyProcess):
         yield record
 
 
+def tree_cpu_seconds(root: int) -> float:
+    """[s] CPU time of process ``root`` and of all its descendants, living or not yet reaped, with
+    what those that were reaped had used (``/proc/PID/stat``: utime, stime, cutime, cstime). In the
+    sandbox's pid namespace every orphan is adopted by the policy process, so none leaves the tree."""
+    children: dict[int, list[int]] = {}
+    ticks: dict[int, int] = {}
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat", "rb") as handle:
+                fields = handle.read().rsplit(b")", 1)[1].split()
+            ticks[int(entry.name)] = sum(int(f) for f in fields[11:15])
+            children.setdefault(int(fields[1]), []).append(int(entry.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    total, todo, seen = 0, [root], set()
+    while todo:
+        pid = todo.pop()
+        if pid not in seen:
+            seen.add(pid)
+            total += ticks.get(pid, 0)
+            todo += children.get(pid, [])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def _cpu_seconds() -> float:
     used = resource.getrusage(resource.RUSAGE_SELF)
     return used.ru_utime + used.ru_stime
@@ -702,10 +856,11 @@ class SandboxPool:
             )
         self.submission, self.limits = submission, limits
         self.context = _context()
-        self.staged = stage_submission(submission.folder)
+        self.staged = stage_submission(submission)
         args = (self.context, submission, limits, self.staged, sandboxed)
         self.workers = [_Worker(*args) for _ in range(max(1, workers))]
         self.cpu_seconds = 0.0  # [s] CPU time the workers and their policies spent on tasks
+        self.budget_end = math.inf  # the run's total wall clock ends here, counted from the first ready worker
 
     def __enter__(self) -> SandboxPool:
         return self
@@ -749,8 +904,17 @@ class SandboxPool:
     def _collect(self, tasks, results, on_record) -> int:
         """Handle what the workers sent; return how many tasks finished."""
         finished = 0
-        timeout = max(0.0, min(w.deadline for w in self.workers) - time.monotonic())
+        timeout = max(0.0, min(self.budget_end, *(w.deadline for w in self.workers)) - time.monotonic())
         ready = wait([w.conn for w in self.workers], timeout=min(timeout, 60.0))
+        if time.monotonic() > self.budget_end:
+            busy = next((w for w in self.workers if w.task_id is not None), self.workers[0])
+            limits = self.limits
+            self._fail(
+                busy,
+                tasks,
+                f"it ran past its total time budget ({limits.total_seconds:g} s: {limits.episode_budget_seconds:g} s "
+                f"for each of the {limits.planned_episodes} episodes the run may play)",
+            )
         for worker in self.workers:
             if worker.conn not in ready:
                 if time.monotonic() > worker.deadline:
@@ -762,6 +926,8 @@ class SandboxPool:
                 self._fail(worker, tasks, worker.death())
             if kind == "ready":
                 worker.ready, worker.deadline = True, math.inf  # idle: no deadline until it has a task
+                if self.budget_end == math.inf:
+                    self.budget_end = time.monotonic() + self.limits.total_seconds
             elif kind == "record":
                 results[task_id].append(payload)
                 worker.deadline = time.monotonic() + self.limits.episode_seconds + GRACE_SECONDS
