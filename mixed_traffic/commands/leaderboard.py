@@ -23,7 +23,10 @@ def cmd_build(args) -> int:
         return 2
     for line in board.skipped:
         print(f"skipped {line}", file=sys.stderr)
-    tables = "; ".join(f"suite {b.suite}: {len(b.entries)}" for b in (board, *board.others))
+    tables = "; ".join(
+        f"suite {b.suite} {'held-out' if b.held_out else 'public'} seeds: {len(b.entries)}"
+        for b in (board, *board.others)
+    )
     print(f"submissions on the board ({tables}): {args.root}/README.md, {args.root}/index.html")
     return 0
 
