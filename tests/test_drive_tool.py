@@ -6,6 +6,7 @@ from mixed_traffic.cli import main
 from mixed_traffic.drivers.data import read_decisions
 from mixed_traffic.drivers.observation import CROSSING, MV_OBS_SIZE, MVObs
 from mixed_traffic.env import render
+from mixed_traffic.tools import drive as drive_tool
 from mixed_traffic.tools.drive import BAR, DriveSession, drive
 
 # The paper's layout with every vehicle at the traffic's 5.56 m/s: green, blocked by red,
@@ -87,7 +88,8 @@ def test_a_finished_session_stays_finished(paper_start):
     session.close()
 
 
-def test_drive_command_writes_the_decisions(tmp_path, capsys):
+def test_drive_command_writes_the_decisions(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(drive_tool, "display_problem", lambda: None)  # as on a desktop: the window opens (off screen)
     out = tmp_path / "me.csv"
     assert main(["drive", "--out", str(out), "--episodes", "1", "--no-vary", "--fps", "0"]) == 0
     data = read_decisions(out)
@@ -95,7 +97,26 @@ def test_drive_command_writes_the_decisions(tmp_path, capsys):
     assert f"written to {out}" in capsys.readouterr().out
 
 
-def test_drive_names_the_mvs_when_the_mv_is_unknown(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "environment, named",
+    [({"SDL_VIDEODRIVER": "dummy"}, "'dummy'"), ({"SDL_VIDEODRIVER": None, "DISPLAY": None}, "DISPLAY")],
+)
+def test_drive_refuses_in_one_line_where_no_window_can_be_seen(tmp_path, capsys, monkeypatch, environment, named):
+    # guards: without a display drive hung, or with SDL's dummy driver logged rows of K nobody chose
+    for name, value in {"WAYLAND_DISPLAY": None, **environment}.items():
+        if value is None:
+            monkeypatch.delenv(name, raising=False)
+        else:
+            monkeypatch.setenv(name, value)
+    out = tmp_path / "me.csv"
+    assert main(["drive", "--out", str(out), "--episodes", "1", "--fps", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "drive needs a window" in err[0] and named in err[0]
+    assert not out.exists()
+
+
+def test_drive_names_the_mvs_when_the_mv_is_unknown(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(drive_tool, "display_problem", lambda: None)
     assert main(["drive", "--out", str(tmp_path / "x.csv"), "--mv", "blue"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "green" in err[0] and "red" in err[0]

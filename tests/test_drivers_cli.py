@@ -58,7 +58,7 @@ def test_simulate_episodes_writes_situations_and_their_provenance(tmp_path):
     "args, message",
     [
         (["drivers", "simulate", "--profile", "nobody", "--out", "x.csv"], "unknown driver profile 'nobody'"),
-        (["drivers", "simulate", "--noise", "-1", "--out", "x.csv"], "--noise must be"),
+        (["drivers", "simulate", "--noise", "-1", "--out", "x.csv"], "--noise: must be a finite number of at least 0"),
         (["drivers", "plot", "pilot-subject", "--out", "b.png", "--v-f-max", "3"], "--v-f-max"),
         (["drivers", "fit", "missing.csv"], "cannot read"),
     ],

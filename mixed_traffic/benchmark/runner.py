@@ -184,8 +184,8 @@ def _deployment(executor: Executor, plan: _Plan, names, episodes, progress: Prog
     suite = plan.suite
     names = list(names or suite.names)
     seeds = {n: suite.episode_seeds(n, episodes, plan.key) for n in names}
-    counter = _Counter(sum(len(v) for v in seeds.values()), progress)
     probe = [plan.task(n, seeds[n][: suite.probe_episodes], 0) for n in names]
+    counter = _Counter(sum(len(task.seeds) for task in probe), progress)
     sources = {suite.source(n): n for n in names}
     records = dict(zip(names, executor.run(probe, counter.tick, sources), strict=True))
     deterministic = {n: _one_episode(suite.source(n), records[n], suite.probe_episodes) for n in names}
@@ -194,7 +194,6 @@ def _deployment(executor: Executor, plan: _Plan, names, episodes, progress: Prog
         for n in names:
             more = 0 if deterministic[n] else _more_episodes(records[n], len(seeds[n]), suite)
             if more == 0:
-                counter.drop(len(seeds[n]) - len(records[n]))
                 seeds[n] = seeds[n][: len(records[n])]
             done = len(records[n])
             upcoming = seeds[n][done : done + more]
@@ -203,6 +202,7 @@ def _deployment(executor: Executor, plan: _Plan, names, episodes, progress: Prog
                 owners.append(n)
         if not rest:
             break
+        counter.plan(sum(len(task.seeds) for task in rest))
         for n, got in zip(owners, executor.run(rest, counter.tick, sources), strict=True):
             records[n].extend(got)
     scored = {n: plan.scenario_figures(seeds[n], records[n], deterministic[n]) for n in names}
@@ -266,6 +266,9 @@ def _training(executor: Executor, plan: _Plan, epochs, progress: Progress) -> di
 
 
 class _Counter:
+    """Episodes played of those planned so far: a deployment plans its probe, then each round as
+    the stopping rule asks for it, so the total is what will be played, not the most a suite holds."""
+
     def __init__(self, total: int, progress: Progress):
         self.done, self.total, self.progress = 0, total, progress
         progress(0, total)
@@ -274,6 +277,6 @@ class _Counter:
         self.done += 1
         self.progress(self.done, self.total)
 
-    def drop(self, n: int) -> None:
-        self.total -= n
+    def plan(self, n: int) -> None:
+        self.total += n
         self.progress(self.done, self.total)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from mixed_traffic.cli import CommandError
+from mixed_traffic.commands.values import COUNT, POSITIVE, SEED, Real, Whole
 from mixed_traffic.common.fileio import atomic_write, atomic_write_text
 from mixed_traffic.drivers.data import DecisionDataError, read_decisions, write_decisions
 from mixed_traffic.drivers.decision import MAX_K, DecisionRule
@@ -67,8 +68,6 @@ def cmd_simulate(args) -> int:
     from mixed_traffic.tools.decisions import sample_decisions, simulate_decisions
 
     profile = _load_profile(args.profile)
-    if args.noise is not None and not (args.noise >= 0 and math.isfinite(args.noise)):
-        raise CommandError(f"--noise must be a finite number >= 0, got {args.noise}")
     try:
         if args.sample is not None:
             data = sample_decisions(profile.params, args.scenario, args.sample, args.noise, args.seed)
@@ -153,23 +152,25 @@ def register(commands) -> None:
     fit.add_argument("--out", help="write the fitted driver profile (TOML) here")
     fit.add_argument("--json", help="write the fit result (params, accuracy, n, standard errors) as JSON here")
     fit.add_argument("--name", help="the profile's name (default: the --out file's stem)")
-    fit.add_argument("--starts", type=_positive_int, default=6, help="optimiser starts (default: %(default)s)")
-    fit.add_argument("--folds", type=int, default=5, help="cross-validation folds, 0 for none (default: %(default)s)")
-    fit.add_argument("--seed", type=int, default=0, help="seed of the random starts and folds")
+    fit.add_argument("--starts", type=COUNT, default=6, help="optimiser starts (default: %(default)s)")
+    fit.add_argument(
+        "--folds", type=Whole(0), default=5, help="cross-validation folds, 0 for none (default: %(default)s)"
+    )
+    fit.add_argument("--seed", type=SEED, default=0, help="seed of the random starts and folds")
     fit.add_argument("--quiet", action="store_true", help="no progress bar")
     fit.set_defaults(func=cmd_fit)
 
     sim = sub.add_parser("simulate", help="log the decisions of simulated drivers with a profile")
     sim.add_argument("--profile", default="pilot-subject", help="built-in profile name or .toml path")
     sim.add_argument("--scenario", default="paper-two-lane", help="built-in name or .toml path (default: %(default)s)")
-    sim.add_argument("--episodes", type=_positive_int, default=100, help="episodes to play (default: %(default)s)")
+    sim.add_argument("--episodes", type=COUNT, default=100, help="episodes to play (default: %(default)s)")
     sim.add_argument("--out", required=True, help="decision CSV to write")
-    sim.add_argument("--noise", type=float, help="decide C with probability sigmoid(K * e_ck) (default: no noise)")
-    sim.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
-    sim.add_argument("--time-limit", type=float, help="[s] shorten each episode (default: the scenario's)")
+    sim.add_argument("--noise", type=Real(0), help="decide C with probability sigmoid(K * e_ck) (default: no noise)")
+    sim.add_argument("--seed", type=SEED, default=0, help="episode i uses seed + i")
+    sim.add_argument("--time-limit", type=POSITIVE, help="[s] shorten each episode (default: the scenario's)")
     sim.add_argument(
         "--sample",
-        type=_positive_int,
+        type=COUNT,
         metavar="N",
         help="instead of playing episodes, draw N situations from the scenario's ranges",
     )
@@ -179,18 +180,9 @@ def register(commands) -> None:
     plot = sub.add_parser("plot", help="plot the decision boundary of one or several profiles")
     plot.add_argument("profiles", nargs="+", metavar="PROFILE", help="built-in profile names or .toml paths")
     plot.add_argument("--out", required=True, help="image to write (.png, .pdf, .svg)")
-    plot.add_argument("--v-s", type=float, default=5.56, help="[m/s] leader's speed (default: %(default)s)")
-    plot.add_argument("--v-b", type=float, default=12.5, help="[m/s] driver's best speed (default: %(default)s)")
-    plot.add_argument("--v-c", type=float, help="[m/s] driver's own speed (default: v_s)")
-    plot.add_argument("--v-f-max", type=float, default=16.67, help="[m/s] right end of the v_f axis")
-    plot.add_argument("--d-max", type=float, default=60.0, help="[m] top of the gap axis (default: %(default)s)")
+    plot.add_argument("--v-s", type=Real(0), default=5.56, help="[m/s] leader's speed (default: %(default)s)")
+    plot.add_argument("--v-b", type=POSITIVE, default=12.5, help="[m/s] driver's best speed (default: %(default)s)")
+    plot.add_argument("--v-c", type=Real(0), help="[m/s] driver's own speed (default: v_s)")
+    plot.add_argument("--v-f-max", type=POSITIVE, default=16.67, help="[m/s] right end of the v_f axis")
+    plot.add_argument("--d-max", type=POSITIVE, default=60.0, help="[m] top of the gap axis (default: %(default)s)")
     plot.set_defaults(func=cmd_plot)
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value

@@ -6,7 +6,9 @@ import os
 import sys
 from pathlib import Path
 
+import mixed_traffic
 from mixed_traffic.cli import CommandError
+from mixed_traffic.commands.values import COUNT, POSITIVE
 
 
 def _out_path(out: str, name: str, track: str, batch: bool, suite: str, held_out: bool = False) -> Path:
@@ -18,6 +20,17 @@ def _out_path(out: str, name: str, track: str, batch: bool, suite: str, held_out
     if not batch and out.endswith(".json"):
         return Path(out)
     return Path(out) / results_filename(name, track, suite, held_out)
+
+
+def submissions_root(given: str | None) -> Path:
+    """Where submission names are looked up: ``--submissions``; without it ``leaderboard/submissions``
+    here, or else the repository's beside the installed package, so the baselines' names work from
+    any folder."""
+    if given is not None:
+        return Path(given)
+    here = Path("leaderboard", "submissions")
+    repository = Path(mixed_traffic.__file__).resolve().parents[1] / here
+    return here if here.is_dir() or not repository.is_dir() else repository
 
 
 def read_seed_key(path: str | None, evaluating: bool):
@@ -145,9 +158,8 @@ def _one_per_name(targets: list[str], root: str) -> None:
 
 
 def cmd_evaluate(args) -> int:
-    if args.episodes is not None and args.episodes < 1:
-        raise CommandError("--episodes must be at least 1")
     args.seed_key_loaded = read_seed_key(args.seed_key, evaluating=True)
+    args.submissions = submissions_root(args.submissions)
     batch = len(args.submission) > 1
     if batch and args.out.endswith(".json"):
         raise CommandError("with several submissions, --out is a folder (each gets its results file there)")
@@ -185,16 +197,19 @@ def register(subparsers) -> None:
     p.add_argument("submission", nargs="+", help="submission name(s) or folder(s)")
     p.add_argument("--suite", help="suite version: v2 (the default, the current suite) or v1 (frozen)")
     p.add_argument("--track", choices=["deployment", "training"], default="deployment")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
+    p.add_argument("--workers", type=COUNT, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
     p.add_argument(
         "--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the tasks on Ray (local, or ADDRESS)"
     )
     p.add_argument("--scenarios", nargs="+", metavar="NAME", help="only these scenarios (a quick look)")
-    p.add_argument("--episodes", type=int, help="at most N seeds per scenario, N epochs in training (a quick look)")
+    p.add_argument("--episodes", type=COUNT, help="at most N seeds per scenario, N epochs in training (a quick look)")
     p.add_argument("--out", default="results.json", help="results file, or a folder with several submissions")
-    p.add_argument("--submissions", default="leaderboard/submissions", help="where submission names are looked up")
-    p.add_argument("--episode-timeout", type=float, default=120.0, help="[s] wall clock allowed per episode")
-    p.add_argument("--memory-mb", type=int, default=4096, help="[MiB] address space of each policy process")
+    p.add_argument(
+        "--submissions",
+        help="where submission names are looked up (default: leaderboard/submissions here, else the repository's)",
+    )
+    p.add_argument("--episode-timeout", type=POSITIVE, default=120.0, help="[s] wall clock allowed per episode")
+    p.add_argument("--memory-mb", type=COUNT, default=4096, help="[MiB] address space of each policy process")
     p.add_argument(
         "--unsandboxed",
         action="store_true",

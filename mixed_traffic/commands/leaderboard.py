@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from mixed_traffic.cli import CommandError
+from mixed_traffic.commands.values import COUNT
 
 
 def cmd_build(args) -> int:
@@ -170,7 +171,7 @@ def register(subparsers) -> None:
         choices=("deployment", "training"),
         help="only this track's results (default: both; the training track retrains, as long as a reproduction)",
     )
-    v.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
+    v.add_argument("--workers", type=COUNT, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
     v.add_argument(
         "--seed-key",
         metavar="FILE",

@@ -6,6 +6,7 @@ import json
 from collections import Counter
 
 import mixed_traffic
+from mixed_traffic.commands.values import COUNT, SEED
 
 
 def episode_outcome(info: dict, truncated: bool) -> str:
@@ -63,8 +64,13 @@ def cmd_run(args) -> int:
 def register(commands) -> None:
     run = commands.add_parser("run", help="play episodes with a simple ego policy and print their outcomes")
     run.add_argument("--scenario", default="paper-two-lane", help="built-in name or .toml path (default: %(default)s)")
-    run.add_argument("--episodes", type=int, default=5, help="how many episodes (default: %(default)s)")
-    run.add_argument("--seed", type=int, default=0, help="seed of the first episode; episode i uses seed + i")
-    run.add_argument("--policy", choices=["random", "cruise"], default="random", help="the ego's policy")
+    run.add_argument("--episodes", type=COUNT, default=5, help="how many episodes (default: %(default)s)")
+    run.add_argument("--seed", type=SEED, default=0, help="seed of the first episode; episode i uses seed + i")
+    run.add_argument(
+        "--policy",
+        choices=["random", "cruise"],
+        default="random",
+        help="the ego's policy: uniformly random actions (the default) or cruise (keep the lane and the speed)",
+    )
     run.add_argument("--json", action="store_true", help="print one JSON object per episode")
     run.set_defaults(func=cmd_run)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mixed_traffic.commands.values import COUNT, SEED
 from mixed_traffic.common.actions import KEEP_LANE
 from mixed_traffic.scenarios import ScenarioError, builtin_descriptions, load_scenario, load_template
 from mixed_traffic.scenarios.build import build
@@ -125,15 +126,15 @@ def register(commands) -> None:
 
     p = sub.add_parser("show", help="a scenario's values after defaults and one seeded draw")
     p.add_argument("scenario", metavar="NAME", help="built-in name or .toml path")
-    p.add_argument("--seed", type=int, default=0, help="seed of the draw (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the draw (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="JSON instead of TOML")
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("render", help="a PNG of the start, or a GIF of one episode (ego keeps its lane)")
     p.add_argument("scenario", metavar="NAME", help="built-in name or .toml path")
     p.add_argument("--out", required=True, metavar="FILE", help="FILE.png or FILE.gif")
-    p.add_argument("--seed", type=int, default=0, help="seed of the episode (default: %(default)s)")
-    p.add_argument("--max-steps", type=int, default=300, help="decisions at most in a GIF (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the episode (default: %(default)s)")
+    p.add_argument("--max-steps", type=COUNT, default=300, help="decisions at most in a GIF (default: %(default)s)")
     p.add_argument(
         "--view",
         choices=["road", "ego"],

@@ -8,6 +8,7 @@ import json
 import sys
 
 from mixed_traffic.cli import CommandError
+from mixed_traffic.commands.values import COUNT, SEED
 
 
 def cmd_train(args) -> int:
@@ -66,8 +67,6 @@ def supervision_options(args) -> dict:
     if args.n_step is not None:  # a Double DQN setting, for either learner
         if args.agent not in DOUBLE_DQN:
             raise CommandError(f"--n-step: only for {', '.join(DOUBLE_DQN)}, not {args.agent!r}")
-        if args.n_step < 1:
-            raise CommandError(f"--n-step must be a whole number of at least 1, got {args.n_step}")
         options["n_step"] = args.n_step
     supervised = {key: value for key, value in options.items() if key != "n_step"}
     if supervised and args.agent not in SUPERVISED:
@@ -168,17 +167,17 @@ def register(commands) -> None:
     train = commands.add_parser("train", help="train an ego learner (ddqn = ConvRL, safe-ddqn = SafeRL)")
     train.add_argument("--agent", required=True, help="a registered learner: safe-ddqn, ddqn, ...")
     train.add_argument("--scenario", default="paper-two-lane", help="built-in name or .toml path")
-    train.add_argument("--epochs", type=int, default=1500, help="training epochs, one episode each (default: 1500)")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--epochs", type=COUNT, default=1500, help="training epochs, one episode each (default: 1500)")
+    train.add_argument("--seed", type=SEED, default=0, help="the run's seed (default: 0)")
     train.add_argument("--out", required=True, help="the run folder (records, checkpoints, summary.json)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    train.add_argument("--eval-every", type=int, default=50, help="epochs between greedy evaluations")
-    train.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
+    train.add_argument("--eval-every", type=COUNT, default=50, help="epochs between greedy evaluations")
+    train.add_argument("--eval-episodes", type=COUNT, default=3, help="episodes per evaluation")
     train.add_argument("--device", default="cpu", help="cpu (default), cuda, or auto (cuda when available)")
-    train.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    train.add_argument("--threads", type=COUNT, default=1, help="torch CPU threads (default: 1)")
     train.add_argument(
         "--num-envs",
-        type=int,
+        type=COUNT,
         default=1,
         help="epochs played at once, in rounds on a vector env (default: 1; --eval-every must be a multiple)",
     )
@@ -217,7 +216,7 @@ def register(commands) -> None:
         )
     train.add_argument(
         "--n-step",
-        type=int,
+        type=COUNT,
         metavar="N",
         help="ddqn, safe-ddqn: rewards of N decisions summed before the target bootstraps "
         "(default: safe-ddqn 10, 1 with --paper-faithful; ddqn 1, the paper's)",
@@ -227,8 +226,8 @@ def register(commands) -> None:
 
     reproduce = commands.add_parser("reproduce", help="train SafeRL and ConvRL over seeds: Table IV, Fig. 5 and 6")
     reproduce.add_argument("--out", required=True, help="folder for the runs, table4.md/json and the figures")
-    reproduce.add_argument("--epochs", type=int, help="epochs per run (default: 1500, --quick: 120)")
-    reproduce.add_argument("--seeds", type=int, nargs="+", help="seeds (default: 0 1 2, --quick: 0)")
+    reproduce.add_argument("--epochs", type=COUNT, help="epochs per run (default: 1500, --quick: 120)")
+    reproduce.add_argument("--seeds", type=SEED, nargs="+", help="seeds (default: 0 1 2, --quick: 0)")
     reproduce.add_argument("--quick", action="store_true", help="a short version that finishes in a few minutes")
     from mixed_traffic.learning.reproduce import VARIANTS
 
@@ -243,7 +242,7 @@ def register(commands) -> None:
         f"ConvRL). Variants: {', '.join(VARIANTS)}",
     )
     reproduce.add_argument("--scenario", help="built-in name or .toml path (default: paper-two-lane)")
-    reproduce.add_argument("--workers", type=int, help="parallel training processes (default: the CPU count)")
+    reproduce.add_argument("--workers", type=COUNT, help="parallel training processes (default: the CPU count)")
     reproduce.add_argument(
         "--ray",
         nargs="?",

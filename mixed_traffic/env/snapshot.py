@@ -9,6 +9,8 @@ The ego env's snapshot also carries what each MV's own policy is about to do
 observation in this snapshot, the action the env then carries out. It is the ground truth
 a supervisor's prediction can be compared with (the supervisor's ``"oracle"``); it is not
 sent to a benchmark submission.
+
+``snapshot.lanes[0]`` is the ego's lane; the ego env's ``info["lane"]`` is the same number.
 """
 
 from __future__ import annotations
@@ -33,3 +35,9 @@ class TrafficSnapshot:
     mv_observations: np.ndarray  # (n - 1, MV_OBS_SIZE) each MV's driver view (layout: MVObs)
     time: float  # [s] since the episode began
     mv_lateral_actions: np.ndarray | None = None  # (n - 1,) int: 0 right, 1 keep, 2 left; None if unknown
+
+    @property
+    def lanes(self) -> np.ndarray:
+        """(n,) int: the lane each vehicle's centre is in (``road.lane_of(y)``, lane 0 the rightmost);
+        ``lanes[0]`` is the ego's, on a road of any number of lanes."""
+        return self.road.lane_of(self.y)

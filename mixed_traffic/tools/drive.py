@@ -32,6 +32,7 @@ the tool headless with SDL's dummy video driver and ``pygame.event.post``.
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 
@@ -259,6 +260,29 @@ class DriveSession:
         if self.screen is not None:
             self.pygame.display.quit()
             self.screen = None
+
+
+HEADLESS_DRIVERS = ("offscreen", "dummy")  # SDL video drivers that draw where nobody sees it
+
+
+def display_problem() -> str | None:
+    """Why no window a person can see opens here, or None: SDL finds no display (it then falls
+    back to drawing off screen), or was told to draw off screen (``SDL_VIDEODRIVER``)."""
+    desktop = any(os.environ.get(name) for name in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"))
+    if not desktop and sys.platform not in ("darwin", "win32"):  # X11 and Wayland say where by these
+        return "neither DISPLAY nor WAYLAND_DISPLAY is set"
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    import pygame
+
+    try:
+        pygame.display.init()
+    except pygame.error as error:
+        return str(error)
+    driver = pygame.display.get_driver()
+    pygame.display.quit()
+    if driver in HEADLESS_DRIVERS:
+        return f"SDL's video driver is {driver!r}, which shows nothing (is DISPLAY or WAYLAND_DISPLAY set?)"
+    return None
 
 
 def drive(session: DriveSession) -> DecisionLog:
