@@ -32,11 +32,20 @@ def cmd_list(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    failed = 0
+    """Every problem of each file, exit 1 where any has one; a file that is not there (or a name that
+    is not built in) is bad input instead: one line, exit 2, before any file is checked."""
+    loaded = {}
     for file in args.files:
         try:
-            template = load_template(file)
+            loaded[file] = load_template(file)
         except ScenarioError as error:
+            if not error.source:  # not a file with problems: none there, or no such built-in name
+                raise
+            loaded[file] = error
+    failed = 0
+    for file, template in loaded.items():
+        if isinstance(template, ScenarioError):
+            error = template
             failed += 1
             for line in error.lines():
                 print(line, file=sys.stderr)

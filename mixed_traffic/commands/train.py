@@ -6,6 +6,7 @@ import argparse
 import errno
 import json
 import sys
+from pathlib import Path
 
 from mixed_traffic.cli import CommandError
 from mixed_traffic.commands.values import COUNT, SEED
@@ -145,7 +146,8 @@ def cmd_reproduce(args) -> int:
     except OSError as error:
         raise CommandError(os_error_line(error)) from None
     print(table_markdown(table))
-    print(f"figures: {args.out}/fig5_training_return.png, {args.out}/fig6_eval_return.png")
+    print((Path(args.out) / "ablation.md").read_text(encoding="utf-8"))  # the supervisor's ablation, as written
+    print(f"figures: {args.out}/fig5_training_return.png, {args.out}/fig6_eval_return.png, {args.out}/ablation.png")
     return 0
 
 

@@ -399,7 +399,7 @@ def ablation_markdown(table: dict) -> str:
         f"The supervisor's ablation over {table['epochs']} epochs on {table['scenario']}, seeds {table['seeds']}: "
         "training epochs that ended in a vehicle collision, off the road, or either (a crash), in all and per seed; "
         "the final greedy evaluation's collision ratio and return "
-        f"({table['eval_episodes']} episodes a seed).",
+        f"({table['eval_episodes']} episode{'' if table['eval_episodes'] == 1 else 's'} a seed).",
         "",
         "| variant | vehicle collisions | off-road | crashes | interventions / epoch | deployment: collision ratio "
         "| deployment: return |",
