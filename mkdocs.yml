@@ -23,6 +23,7 @@ nav:
 
 theme:
   name: material
+  font: false  # the system's fonts: the site loads nothing from the network
   features:
     - navigation.sections
     - navigation.top
@@ -50,9 +51,11 @@ markdown_extensions:
   - pymdownx.highlight
   - pymdownx.superfences
 
-extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+hooks:
+  - docs/hooks/mathml.py  # the math as MathML at build time: no script, no network
+
+exclude_docs: |
+  /hooks/
 
 plugins:
   - search

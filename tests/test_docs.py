@@ -291,3 +291,12 @@ def test_no_code_or_page_cites_a_document_outside_the_project():
     paths += [ROOT / "README.md"]
     hits = [f"{p}:{i}" for p in paths for i, line in enumerate(p.read_text().splitlines(), 1) if needle in line]
     assert not hits, hits
+
+
+def test_the_site_needs_no_network_and_its_math_is_mathml(site):
+    # guards: the site loaded MathJax (and fonts) from a CDN, so offline the model page showed raw TeX
+    external = re.compile(r"<(?:script|link)[^>]+(?:src|href)=\"https?://")
+    for page in site.rglob("*.html"):
+        assert not external.search(page.read_text(encoding="utf-8")), f"{page} loads from the network"
+    model = (site / "model" / "index.html").read_text(encoding="utf-8")
+    assert model.count("<math") >= 100 and 'class="arithmatex"' not in model and "\\(" not in model

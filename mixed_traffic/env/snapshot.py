@@ -24,6 +24,22 @@ from mixed_traffic.world.road import Road
 
 @dataclass(frozen=True)
 class TrafficSnapshot:
+    """The traffic after a step, arrays over the ``n`` vehicles with the ego first.
+
+    | field | shape | unit | what |
+    |---|---|---|---|
+    | ``names`` | (n,) | | agent names, ``"ego"`` first |
+    | ``road`` | | | the episode's :class:`~mixed_traffic.world.road.Road` |
+    | ``x``, ``y`` | (n,) | m | centres; x along the road, y across it from its right edge |
+    | ``speed`` | (n,) | m/s | longitudinal |
+    | ``lateral_speed`` | (n,) | m/s | along +y (to the left) |
+    | ``length``, ``width`` | (n,) | m | bodies |
+    | ``lanes`` | (n,) | | each centre's lane, 0 the rightmost (``lanes[0]``: the ego's) |
+    | ``mv_observations`` | (n - 1, 20) | | each MV's driver view (layout ``MVObs``) |
+    | ``time`` | | s | since the episode began (0 at its first decision) |
+    | ``mv_lateral_actions`` | (n - 1,) | | what each MV's policy is about to do; ``None`` for a submission |
+    """
+
     names: tuple[str, ...]  # agent names, "ego" first
     road: Road
     x: np.ndarray  # (n,) [m]

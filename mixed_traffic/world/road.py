@@ -28,6 +28,10 @@ class LaneEnd:
 
 @dataclass(frozen=True)
 class Road:
+    """A straight road of ``n_lanes`` lanes along +x, lane 0 the rightmost; y grows to the left
+    from the right edge of lane 0, so lane ``k`` spans ``k * lane_width <= y < (k + 1) * lane_width``.
+    ``lane_ends`` lists the outer lanes that end early (a lane drop)."""
+
     length: float = 400.0  # [m] the ego's episode ends when it gets here
     n_lanes: int = 2
     lane_width: float = 3.5  # [m]
