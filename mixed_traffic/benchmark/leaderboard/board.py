@@ -287,14 +287,30 @@ def _training_of(training: dict, name: str, suite: str, held_out: bool) -> dict 
     return None
 
 
-def _fmt(value: float | None, kind: str) -> str:
+def _fmt(value: float | None, kind: str, extra: int = 0) -> str:
+    """``value`` as its column shows it; ``extra`` decimals more (see :func:`column_decimals`)."""
     if value is None:
         return "-"
     if kind == "pct":
-        return f"{100 * value:.1f}%"
-    if kind == "score":
-        return f"{value:.3f}"
-    return f"{value:.3f}" if kind == "num3" else f"{value:.1f}"
+        return f"{100 * value:.{1 + extra}f}%"
+    return f"{value:.{(3 if kind in ('score', 'num3') else 1) + extra}f}"
+
+
+def ranking_decimals(board: Board) -> dict[str, int]:
+    """``{metric: extra decimals}`` for the column the board ranks by, so that two rows ranked apart
+    never show the same figure there; the other columns keep their own decimals."""
+    kind = next((kind for key, _, kind in board.columns if key == board.metric), "pct")
+    return {board.metric: column_decimals([e.results["overall"].get(board.metric) for e in board.entries], kind)}
+
+
+def column_decimals(values: list[float | None], kind: str, most: int = 2) -> int:
+    """The decimals a column needs beyond its own so that rows with different figures never show
+    the same text (0.42% and 0.44% would both read 0.4%); at most ``most``."""
+    distinct = {v for v in values if v is not None}
+    for extra in range(most):
+        if len({_fmt(v, kind, extra) for v in distinct}) == len(distinct):
+            return extra
+    return most
 
 
 def _training_cell(entry: Entry) -> str:
@@ -349,11 +365,12 @@ def _board_markdown(board: Board, heading: str, level: int, preamble: tuple[str,
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
+    extra = ranking_decimals(board)
     for rank, e in enumerate(board.entries, start=1):
         o = e.results["overall"]
         cells = [str(rank), escape_markdown(e.name) + ("" if e.sandboxed else f" ({UNSANDBOXED})")]
         for key, _, kind in columns:
-            cells.append(_ci_cell(o, key, _fmt(o.get(key), kind), kind))
+            cells.append(_ci_cell(o, key, _fmt(o.get(key), kind, extra.get(key, 0)), kind))
         cells.append(_training_cell(e))
         lines.append("| " + " | ".join(cells) + " |")
     if not all(e.sandboxed for e in board.entries):

@@ -18,6 +18,7 @@ from mixed_traffic.benchmark.leaderboard.board import (
     escape,
     metric_label,
     other_heading,
+    ranking_decimals,
     safe_link,
 )
 
@@ -60,7 +61,7 @@ def _cell(text: str, sort, css: str = "") -> str:
     return f'<td{cls} data-sort="{escape(sort)}">{text}</td>'
 
 
-def _row(rank: int, e: Entry, columns) -> str:
+def _row(rank: int, e: Entry, columns, extra: dict[str, int]) -> str:
     o = e.results["overall"]
     link = safe_link(e.results["submission"].get("link"))
     name = f'<a href="{escape(link)}" rel="nofollow noopener">{escape(e.name)}</a>' if link else escape(e.name)
@@ -68,7 +69,7 @@ def _row(rank: int, e: Entry, columns) -> str:
         name += f' <span class="unsandboxed">{UNSANDBOXED}</span>'
     cells = [_cell(str(rank), rank), _cell(name, e.name, "name")]
     for key, _, kind in columns:
-        text = escape(_fmt(o.get(key), kind))
+        text = escape(_fmt(o.get(key), kind, extra.get(key, 0)))
         if f"{key}_ci95" in o:
             low, high = o[f"{key}_ci95"]
             shown = "score" if kind == "score" else "pct"
@@ -82,7 +83,8 @@ def _row(rank: int, e: Entry, columns) -> str:
 def _table(board: Board, table_id: str = "board") -> str:
     heads = ["Rank", "Submission", *(h for _, h, _ in board.columns), "Training collisions"]
     th = "".join(f"<th{' class=name' if h == 'Submission' else ''}>{escape(h)}</th>" for h in heads)
-    rows = "\n".join(_row(i, e, board.columns) for i, e in enumerate(board.entries, start=1))
+    extra = ranking_decimals(board)
+    rows = "\n".join(_row(i, e, board.columns, extra) for i, e in enumerate(board.entries, start=1))
     return f'<table id="{table_id}" class="sortable"><thead><tr>{th}</tr></thead><tbody>\n{rows}\n</tbody></table>'
 
 
@@ -192,14 +194,45 @@ def _plot(board: Board, width: int = 560, height: int = 360, plot_id: str = "plo
     for v in (lo, hi):
         shown = f"{100 * v:.0f}%" if x_key == "failure_ratio" else f"{v:.0f}"
         out.append(f'<text x="{sx(v):.1f}" y="{height - pad + 16}" text-anchor="middle" font-size="11">{shown}</text>')
+    placed: list[tuple[float, float, float, float]] = []
     for name, x, y in points:
         out.append(
             f'<circle class="point" cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="5" fill="#1f77b4">'
             f"<title>{escape(name)}</title></circle>"
         )
-        out.append(f'<text x="{sx(x) + 7:.1f}" y="{sy(y) - 7:.1f}" font-size="12">{escape(name)}</text>')
+        lx, ly, anchor = _label_place(sx(x), sy(y), name, placed, width)
+        out.append(f'<text x="{lx:.1f}" y="{ly:.1f}" font-size="12" text-anchor="{anchor}">{escape(name)}</text>')
     out.append("</svg>")
     return "\n".join(out)
+
+
+LABEL_CHAR = 7.0  # [px] width of a character of a 12 px label, roughly
+LABEL_HEIGHT = 14.0  # [px]
+
+
+def _label_place(cx: float, cy: float, name: str, placed: list, width: int) -> tuple[float, float, str]:
+    """(x, y, text-anchor) of a point's label: above right, below right, above left or below left
+    of it, the first whose box overlaps no label placed before; else stacked below the last try.
+    ``placed`` gains the chosen box (left, top, right, bottom)."""
+    w = LABEL_CHAR * len(name)
+    tries = [(cx + 7, cy - 7, "start"), (cx + 7, cy + 17, "start"), (cx - 7, cy - 7, "end"), (cx - 7, cy + 17, "end")]
+    tries = [t for t in tries if (t[0] + w <= width if t[2] == "start" else t[0] - w >= 0)] or tries[:1]
+
+    def box(x, y, anchor):
+        left = x if anchor == "start" else x - w
+        return left, y - LABEL_HEIGHT + 3, left + w, y + 3
+
+    def clear(b):
+        return all(b[2] <= p[0] or b[0] >= p[2] or b[3] <= p[1] or b[1] >= p[3] for p in placed)
+
+    chosen = next((t for t in tries if clear(box(*t))), None)
+    if chosen is None:
+        x, y, anchor = tries[0]
+        while not clear(box(x, y, anchor)):
+            y += LABEL_HEIGHT
+        chosen = (x, y, anchor)
+    placed.append(box(*chosen))
+    return chosen
 
 
 def _label(board: Board) -> str:
