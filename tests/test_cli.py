@@ -41,6 +41,8 @@ def test_wheel_ships_the_builtin_scenarios(tmp_path):
     (wheel,) = tmp_path.glob("mixed_traffic-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "mixed_traffic/_scenarios/paper-two-lane.toml" in names
+    for template in ("policy.py", "submission.toml", "README.md"):  # what `submission new` writes
+        assert f"mixed_traffic/commands/templates/submission/{template}" in names
     # every module of the package, the baselines under the package's own name and nothing else at the top
     root = Path(__file__).resolve().parents[1]
     modules = {p.relative_to(root).as_posix() for p in (root / "mixed_traffic").rglob("*.py")}

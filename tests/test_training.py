@@ -347,3 +347,15 @@ def test_several_envs_need_a_learner_that_plays_them_and_whole_rounds(tmp_path, 
     train(tmp_path / "d", "ddqn", scenario=short, epochs=2, eval_every=2)
     with pytest.raises(RunError, match="num_envs = 1, not 2"):
         train(tmp_path / "d", "ddqn", scenario=short, epochs=4, eval_every=2, num_envs=2, resume=True)
+
+
+def test_reproduce_prints_the_ablation_beside_table_iv(tmp_path, short, capsys):
+    # guards: the ablation was only in ablation.md, which said "1 episodes a seed"
+    command = ["reproduce", "--scenario", short, "--variants", "safe-ddqn", "ddqn", "--seeds", "0", "--epochs", "1"]
+    assert main([*command, "--out", str(tmp_path), "--workers", "1", "--no-progress", "--quick"]) == 0
+    out = capsys.readouterr().out
+    ablation = (tmp_path / "ablation.md").read_text()
+    assert ablation in out and "| safe-ddqn |" in ablation and "| ddqn |" in ablation
+    assert out.index("The supervisor's ablation") > out.index("|")  # after Table IV
+    episodes = json.loads((tmp_path / "ablation.json").read_text())["eval_episodes"]
+    assert f"({episodes} episode{'' if episodes == 1 else 's'} a seed)" in ablation
