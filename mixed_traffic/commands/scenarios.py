@@ -32,14 +32,14 @@ def cmd_list(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    """Every problem of each file, exit 1 where any has one; a file that is not there (or a name that
-    is not built in) is bad input instead: one line, exit 2, before any file is checked."""
+    """Every problem of each file, exit 1 where any has one; a file that is not there (nor a built-in
+    name) is bad input instead: one line, exit 2, before any file is checked."""
     loaded = {}
     for file in args.files:
         try:
             loaded[file] = load_template(file)
         except ScenarioError as error:
-            if not error.source:  # not a file with problems: none there, or no such built-in name
+            if not Path(file).exists() and not error.source:  # no such file, nor such a built-in name
                 raise
             loaded[file] = error
     failed = 0
