@@ -3,7 +3,8 @@
 A suite is data: once published, its scenarios, seeds and episode counts never change
 (a new suite gets a new version). Its seeds are the public development seeds; with a seed
 key (:mod:`~mixed_traffic.benchmark.seeds`) the same episodes' seeds are held out instead,
-derived from the key (:meth:`Suite.episode_seeds`, :meth:`Suite.epoch_seed`). Seeds start at :data:`SEED_BASE` = 10^10, above every
+derived from the key (:meth:`Suite.episode_seeds`, :meth:`Suite.epoch_seed`).
+Public seeds start at :data:`SEED_BASE` = 10^10, above every
 training seed (``seed * 100_000 + epoch``) and every in-training evaluation seed
 (``10^9 + seed * 1_000 + episode``), so no training run has seen an evaluation episode.
 
