@@ -35,6 +35,32 @@ profile's ``[guard]`` table (:class:`GuardParams`):
   the leader at the entry point without braking harder than ``safe_deceleration``
   (:mod:`mixed_traffic.env.inflow`).
 
+Three more parts keep a driver from changing lanes for nothing and from swinging back
+and forth between two lanes (docs/drivers.md#lane-change-discipline). The paper's
+situation (Sec. III) has nobody ahead in the target lane, so its ``du_nc`` takes the
+best speed ``v_b`` as what a change wins; on a road with traffic in both lanes that
+makes every lane the driver is not in look free, and a driver that has just changed is
+blocked again in its new lane while the one it left looks better:
+
+- ``target_speed``: a change wins the speed the target lane allows: ``v_b`` in
+  ``du_nc`` becomes the target lane's leader's speed where that is slower. MOBIL's
+  incentive criterion weighs the driver's acceleration in the target lane against its
+  present one (Kesting, Treiber & Helbing 2007); SUMO's speed-gain motive compares the
+  speeds the two lanes allow (Erdmann, "SUMO's lane-changing model", 2015).
+- ``speed_gain``: a change must win at least this much speed [m/s] over the present
+  leader; 0 switches it off. It plays the part of MOBIL's switching threshold
+  ``Delta a_th``, which makes a change worth only more than a threshold.
+- ``dwell_time``: after a change has ended, the driver starts no other for this many
+  seconds [s]; 0 switches it off. SUMO's lane-change model builds the wish to change for
+  speed up over time and clears it at every change (LC2013's speed-gain motive, reset by
+  ``changed()``), so that a change needs a sustained motive and a fresh one must build
+  up before the next: a driver settles in its new lane before it judges again.
+- ``ending_lanes``: a driver does not change into a lane that ends anywhere ahead of it
+  (a lane drop is signed well before its end), where without it a lane only reads as
+  ending within the driver's sensing range; the env builds the observation so
+  (:mod:`mixed_traffic.env.observe`). SUMO's strategic motive looks ahead along the
+  route in the same way (its ``lcStrategic`` lookahead).
+
 ``enabled = false`` switches the guard off whole: the driver is then the regret model
 and IDM alone, as before the guard existed.
 """
@@ -59,8 +85,12 @@ class GuardParams:
     abort: bool = True  # a change under way is given up when it becomes unsafe
     emergency_braking: bool = True  # brake harder than the brake action where that cannot avoid a crash
     safe_entry: bool = True  # inflow enters only into a safe gap
+    target_speed: bool = True  # a change wins the speed the target lane's leader allows, not v_b
+    ending_lanes: bool = True  # nobody changes into a lane that ends ahead, seen or not
     safe_deceleration: float = 4.0  # [m/s^2] b_safe: MOBIL's default
     emergency_deceleration: float = 7.0  # [m/s^2] the hardest a driver brakes
+    speed_gain: float = 1.0  # [m/s] the least speed a change must win over the present leader; 0: off
+    dwell_time: float = 3.0  # [s] no new change starts this soon after one ended; 0: off
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -72,13 +102,24 @@ class GuardParams:
                 "GuardParams.safe_deceleration and emergency_deceleration must be in (0, 20] m/s^2, "
                 f"got {self.safe_deceleration!r} and {self.emergency_deceleration!r}"
             )
+        for name in GUARD_MAY_BE_ZERO:
+            unit, largest, _ = GUARD_LIMITS[name]
+            if not 0.0 <= getattr(self, name) <= largest:
+                raise ValueError(f"GuardParams.{name} must be in [0, {largest:g}] {unit}, got {getattr(self, name)!r}")
+
+    def wins(self, target_speed: float, leader_speed: float) -> bool:
+        """Whether a lane whose traffic allows ``target_speed`` [m/s] is worth leaving a leader at ``leader_speed``."""
+        return not self.enabled or target_speed - leader_speed >= self.speed_gain
 
 
-GUARD_OFF = GuardParams(enabled=False)
 GUARD_LIMITS = {  # the numbers of [guard]: (unit, largest, meaning); the other keys are true or false
     "safe_deceleration": ("m/s^2", 20.0, "b_safe: the hardest braking a lane change may ask of the driver"),
     "emergency_deceleration": ("m/s^2", 20.0, "the hardest a driver brakes in an emergency"),
+    "speed_gain": ("m/s", 20.0, "the least speed a lane change must win over the present leader (0: any gain)"),
+    "dwell_time": ("s", 60.0, "after a lane change has ended, no new one starts for this long (0: at once)"),
 }
+GUARD_MAY_BE_ZERO = ("speed_gain", "dwell_time")  # numbers for which 0 is allowed: it switches the part off
+GUARD_OFF = GuardParams(enabled=False)
 GUARD_SWITCHES = tuple(f.name for f in dataclasses.fields(GuardParams) if f.name not in GUARD_LIMITS)
 
 

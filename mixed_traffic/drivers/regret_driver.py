@@ -65,26 +65,38 @@ def is_blocked(obs, sensing_range: float) -> bool:
     return bool(obs[_LEADER_GAP] < observed_range(sensing_range) and obs[_LEADER_SPEED] < obs[_BEST_SPEED])
 
 
-def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str, float]:
+def side_advantages(obs, params: RegretParams, sensing_range: float, guard: GuardParams = GUARD_OFF) -> dict[str, float]:
     """e_ck of changing to each side lane that exists, from an MV observation (a numpy row or a list).
 
     Nobody approaching within ``sensing_range`` means ``t_c = inf`` and ``v_f = v_b``;
-    somebody alongside in that lane (a negative gap) gives ``-inf``: keep.
+    somebody alongside in that lane (a negative gap) gives ``-inf``: keep. With the
+    guard's ``target_speed``, the speed a change wins (``v_b`` in ``du_nc``) is the target
+    lane's leader's where it is seen and slower; a side that does not win the guard's
+    ``speed_gain`` over the present leader gives ``-inf`` too. The default, no guard, is
+    the paper's model.
     """
     v_c, v_b = float(obs[_SPEED]), float(obs[_BEST_SPEED])
     v_s = float(obs[_LEADER_SPEED])
+    by_target = guard.enabled and guard.target_speed
+    seen = observed_range(sensing_range)
     advantages = {}
-    for side, (_, exists, rear_gap, rear_speed, front_gap, _) in _SIDES.items():
+    for side, (_, exists, rear_gap, rear_speed, front_gap, front_speed) in _SIDES.items():
         if obs[exists] < 0.5:
             continue
         d = float(obs[rear_gap])
         if d < 0.0 or obs[front_gap] < 0.0:
             advantages[side] = -math.inf
             continue
+        won = v_b  # [m/s] the speed the change wins
+        if by_target and obs[front_gap] < seen and obs[front_speed] < v_b:
+            won = float(obs[front_speed])
+        if not guard.wins(won, v_s):
+            advantages[side] = -math.inf
+            continue
         v_f = float(obs[rear_speed])
         if d >= sensing_range:
             d, v_f = math.inf, v_b
-        advantages[side] = net_advantage_of_floats(v_s, v_c, v_f, v_b, d, params)
+        advantages[side] = net_advantage_of_floats(v_s, v_c, v_f, won, d, params)
     return advantages
 
 
@@ -125,6 +137,7 @@ class RegretDriver:
         decision: DecisionRule = DETERMINISTIC,
         stream=None,
         guard: GuardParams = GUARD_OFF,
+        decision_period: float = 0.2,
     ):
         self.params = params
         self.decider = Decider(decision, stream)
@@ -132,24 +145,27 @@ class RegretDriver:
         self.acceleration = acceleration  # [m/s^2] the a_x of the accelerate / brake actions
         self.sensing_range = sensing_range  # [m]
         self.guard = guard
+        self.decision_period = decision_period  # [s] between two calls of act: the clock of the dwell time
         self.reset()
 
     def reset(self) -> None:
         self.target_lane: int | None = None  # the lane a change under way goes to
         self._accel_remainder = 0.0  # [m/s^2] what quantising has not yet delivered
+        self._since_change = math.inf  # [s] since the last lane change ended
         self.brake_deceleration = self.acceleration  # [m/s^2] what the brake action asks for now
         self.decider.end_spell()
 
     def lane_change_advantage(self, obs: np.ndarray) -> dict[str, float]:
-        """e_ck for each side lane the driver could change to now (blocked or not)."""
-        return side_advantages(obs, self.params, self.sensing_range)
+        """e_ck for each side lane the driver could change to now (blocked or not), as its guard judges it."""
+        return side_advantages(obs, self.params, self.sensing_range, self.guard)
 
     def act(self, obs: np.ndarray) -> int:
         # Plain floats from here on: cheaper to index, and round() of a float is an int.
         obs = obs.tolist() if isinstance(obs, np.ndarray) else [float(v) for v in obs]
         lane = round(obs[_LANE])
         blocked = is_blocked(obs, self.sensing_range)
-        if self.target_lane is None and blocked:
+        self._since_change += self.decision_period
+        if self.target_lane is None and blocked and self._settled():
             side = self.decider.choose(self.lane_change_advantage(obs))
             if side is not None and self._safe_to_change(obs, side, start=True):
                 self.target_lane = lane + _SIDES[side][0]
@@ -181,8 +197,16 @@ class RegretDriver:
                 return False
         return True
 
+    def _settled(self) -> bool:
+        """Whether the guard's dwell time since the last change has passed (always, without it)."""
+        g = self.guard
+        return not g.enabled or self._since_change >= g.dwell_time - 1e-9
+
     def _lateral(self, obs: list[float], lane: int) -> int:
+        under_way = self.target_lane is not None
         lateral, self.target_lane = lane_change_step(obs, lane, self.target_lane)
+        if under_way and self.target_lane is None:  # the change has ended, centred in the new lane
+            self._since_change = 0.0
         return lateral
 
     def _longitudinal(self, obs: list[float], lane: int) -> int:

@@ -23,8 +23,9 @@ the ego's lane and the one to its left, or, in the leftmost lane, the one to its
 and the ego's. Gaps are bumper to bumper; a vehicle alongside has a negative gap.
 
 MVs (``mv_observations``, layout :class:`~mixed_traffic.drivers.observation.MVObs`): a
-side lane that ends within the MV's sensing range ahead reads as absent
-(``*_EXISTS = 0``): a driver does not change into a lane it sees ending. A vehicle two
+side lane that ends within ``lane_end_horizon`` ahead (the MV's sensing range, or, with
+the guard's ``ending_lanes``, the whole road) reads as absent (``*_EXISTS = 0``): a
+driver does not change into a lane it knows is ending. A vehicle two
 lanes over counts as moving into the lane between when its lateral speed towards it is
 above ``CROSSING_SPEED``.
 """
@@ -110,16 +111,22 @@ def mv_observation_bounds(road: Road, sensing_range: float) -> tuple[np.ndarray,
 _SIDE_STEPS = tuple(step for step, *_ in SIDES.values())  # lane steps of the sides, in MVObs order
 
 
-def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: float, best_speed, bounds, vy=None):
+def mv_observations(
+    speed, y, x, nb: Neighbours, road: Road, sensing_range: float, best_speed, bounds, vy=None, lane_end_horizon=None
+):
     """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs).
 
     ``speed``: every vehicle's speed, then the obstacles' (0); ``y``, ``x``: the
     vehicles'; ``best_speed``: the MVs'; ``vy``: the vehicles' lateral speeds [m/s]
-    (without them nobody reads as crossing). Rows are built as floats, one MV at a time,
-    then clipped to ``bounds`` (from :func:`mv_observation_bounds`) in place, in numpy.
+    (without them nobody reads as crossing); ``lane_end_horizon`` [m]: a side lane that
+    ends within this ahead reads as absent (default: ``sensing_range``; ``inf``: any lane
+    that ends ahead). Rows are built as floats, one MV at a time, then clipped to
+    ``bounds`` (from :func:`mv_observation_bounds`) in place, in numpy.
     """
     n_lanes, lane_width, n_vehicles = road.n_lanes, road.lane_width, len(y)
     lane_ends = road.lane_end_xs  # inf where a lane runs on
+    endless = [end == np.inf for end in lane_ends]  # a lane that runs on is there whatever the horizon
+    horizon = sensing_range if lane_end_horizon is None else lane_end_horizon
 
     def seen(j: int, gap: float, v_b: float) -> tuple[float, float]:  # nobody: (sensing range, best speed)
         return (gap, speed[j]) if j >= 0 and gap < sensing_range else (sensing_range, v_b)
@@ -132,7 +139,7 @@ def mv_observations(speed, y, x, nb: Neighbours, road: Road, sensing_range: floa
         values += seen(front[lane], front_gap[lane], v_b)
         for step in _SIDE_STEPS:  # a side lane that is not there, or seen to end, reads as zeros
             side = lane + step
-            if 0 <= side < n_lanes and lane_ends[side] - x[i] > sensing_range:
+            if 0 <= side < n_lanes and (endless[side] or lane_ends[side] - x[i] > horizon):
                 values.append(1.0)
                 values += seen(rear[side], rear_gap[side], v_b)
                 values += seen(front[side], front_gap[side], v_b)

@@ -226,7 +226,12 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self.possible_agents = [EGO] + s.possible_mv_names + s.inflow_agents
         self.agents: list[str] = []
         self.mv_policies = {
-            name: RegretDriver(acceleration=s.acceleration, sensing_range=s.mv_sensing_range, guard=s.guard)
+            name: RegretDriver(
+                acceleration=s.acceleration,
+                sensing_range=s.mv_sensing_range,
+                guard=s.guard,
+                decision_period=s.decision_period,
+            )
             for name in self.possible_agents[1:]
         }
         self._own_policies = dict(self.mv_policies)  # a policy put in their place keeps its own parameters
@@ -310,6 +315,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents) if self._fixed else list(self._names)
         self.decisions = 0
         self._period, self._max_decisions = s.decision_period, s.max_decisions  # read at every step
+        # How far ahead an MV knows a side lane ends: the whole road with the guard's ending_lanes.
+        self._horizon = math.inf if s.guard.enabled and s.guard.ending_lanes else s.mv_sensing_range
         self._crashed = [False] * len(starts)
         self._entered = [-math.inf] * len(starts)  # [s] when each vehicle entered (inflow)
         hit_by, off_road = self._hits([])
@@ -491,7 +498,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by, strict=True)]
 
         mv_obs = observe.mv_observations(
-            seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds, k.vy
+            seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds, k.vy, self._horizon
         )
         if self.observations == "shared":  # everyone's affordance indicators on the ego's scale, and its kind
             steers, throttles, max_steer = self.world.steer, self.world.throttle, s.vehicle.max_steer

@@ -10,10 +10,20 @@ from __future__ import annotations
 import dataclasses
 import json
 
+from mixed_traffic.drivers.guard import GuardParams
 from mixed_traffic.scenarios.distributions import describe
 from mixed_traffic.scenarios.keys import SCHEMA_VERSION
 from mixed_traffic.scenarios.model import Scenario
 from mixed_traffic.scenarios.population import driver_table, named_drivers
+
+
+def guard_value(guard: GuardParams) -> bool | dict:
+    """``[driver] guard`` as the file says it: false (off), true (every part at its default) or the parts that differ."""
+    if not guard.enabled:
+        return False
+    default = GuardParams()
+    parts = {f.name: getattr(guard, f.name) for f in dataclasses.fields(guard)}
+    return {k: v for k, v in parts.items() if v != getattr(default, k)} or True
 
 
 def scenario_to_file(s: Scenario) -> dict:
@@ -38,7 +48,7 @@ def scenario_to_file(s: Scenario) -> dict:
             "terminate_on": list(s.terminate_on),
         },
         "ego": {"lane": s.ego.lane, "x": s.ego.x, "speed": s.ego.speed},
-        "driver": {"guard": s.guard.enabled},  # the MVs' guard (a profile's finer [guard] settings are not kept)
+        "driver": {"guard": guard_value(s.guard)},  # the MVs' guard
         "mvs": [
             {
                 "name": m.name,

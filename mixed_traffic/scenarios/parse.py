@@ -17,7 +17,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from mixed_traffic.drivers.guard import GuardParams
+from mixed_traffic.drivers.guard import GUARD_SWITCHES, GuardParams
 from mixed_traffic.scenarios.distributions import Choice, Uniform, is_random
 from mixed_traffic.scenarios.keys import (
     DECISIONS_KEY,
@@ -39,6 +39,7 @@ from mixed_traffic.scenarios.profile import (
     ProfileError,
     UnreadableFile,
     builtin_profile_names,
+    guard_problems,
     load_profile,
     looks_like_path,
     parse_profile,
@@ -46,7 +47,10 @@ from mixed_traffic.scenarios.profile import (
 )
 
 INVALID = object()  # what a key that failed its check holds
-GUARD_DOC = "the MVs' guard, the simulator's part of their driving (false: the regret model and IDM alone)"
+GUARD_DOC = (
+    "the MVs' guard, the simulator's part of their driving (false: the regret model and IDM alone; "
+    "a table: the profile's guard with these parts set, as in a profile's [guard])"
+)
 
 
 @dataclass(frozen=True)
@@ -154,18 +158,26 @@ class Checker:
         return out
 
     def guard_switch(self, data: dict) -> tuple[dict, Any]:
-        """``[driver] guard = true|false``, taken out of the table (None where it is left out)."""
+        """``[driver] guard = true|false|{parts}``, taken out of the table (None where it is left out)."""
         driver = data.get("driver")
         if not isinstance(driver, dict) or "guard" not in driver:
             return data, None
         switch = driver["guard"]
-        if not isinstance(switch, bool):
-            self.problem("driver.guard", f"got {show(switch)}, expected true or false: {GUARD_DOC}")
+        if isinstance(switch, dict):
+            problems = guard_problems(switch, "driver.guard")
+            for problem in problems:
+                self.problem(*problem.split(": ", 1))
+            switch = None if problems else switch
+        elif not isinstance(switch, bool):
+            self.problem("driver.guard", f"got {show(switch)}, expected true, false or a table: {GUARD_DOC}")
             switch = None
         return {**data, "driver": {k: v for k, v in driver.items() if k != "guard"}}, switch
 
     def guard(self, driver: Any, switch: Any) -> GuardParams:
-        """Every MV's guard: the ``[driver]`` profile's ``[guard]`` (a built-in or a file), switched by ``guard``."""
+        """Every MV's guard: the ``[driver]`` profile's ``[guard]`` (a built-in or a file), then ``guard``'s parts.
+
+        ``guard = true|false`` switches the whole guard; a table sets the parts it names.
+        """
         name = driver if isinstance(driver, str) else driver.get("profile") if isinstance(driver, dict) else None
         guard = GuardParams()
         if isinstance(name, str) and name not in self.profiles:
@@ -177,6 +189,8 @@ class Checker:
                     guard = parse_profile(read_toml_text(candidate, "driver profile file"), str(candidate)).guard
                 except (UnreadableFile, ProfileError):
                     pass  # reported where the profile is read as the driver
+        if isinstance(switch, dict):
+            return dataclasses.replace(guard, **{k: v if k in GUARD_SWITCHES else float(v) for k, v in switch.items()})
         return guard if switch is None else dataclasses.replace(guard, enabled=switch)
 
     def decide_all(self, out: dict) -> None:

@@ -55,7 +55,7 @@ from pathlib import Path
 
 from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.drivers.decision import DEFAULT_RULE, MAX_K, PILOT_K, RULES, DecisionRule
-from mixed_traffic.drivers.guard import GUARD_LIMITS, GUARD_SWITCHES, GuardParams
+from mixed_traffic.drivers.guard import GUARD_LIMITS, GUARD_MAY_BE_ZERO, GUARD_SWITCHES, GuardParams
 from mixed_traffic.drivers.regret import RegretParams
 from mixed_traffic.scenarios.files import builtin_folder
 
@@ -220,9 +220,11 @@ def guard_problems(guard, path: str = "guard") -> list[str]:
                 problems.append(f"{path}.{key}: must be true or false, got {value!r}")
         elif key in GUARD_LIMITS:
             unit, largest, _ = GUARD_LIMITS[key]
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not number or not math.isfinite(value) or not 0 < value <= largest:
-                problems.append(f"{path}.{key}: must be a number > 0 and <= {largest:g} ({unit}), got {value!r}")
+            number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            zero = key in GUARD_MAY_BE_ZERO  # 0 switches the part off
+            if not number or not (0 <= value if zero else 0 < value) or value > largest:
+                above = ">=" if zero else ">"
+                problems.append(f"{path}.{key}: must be a number {above} 0 and <= {largest:g} ({unit}), got {value!r}")
         else:
             problems.append(f"{path}.{key}: unknown key{_did_you_mean(key, allowed)}; allowed: {', '.join(allowed)}")
     return problems

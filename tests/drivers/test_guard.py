@@ -77,7 +77,8 @@ def test_the_leader_check_keeps_a_driver_from_changing_in_front_of_a_car_it_woul
     obs = view(**BLOCKED | {"LEFT_FRONT_GAP": 3.0, "LEFT_FRONT_SPEED": 0.0})  # a standing car 3 m ahead there
     assert lateral(RegretDriver(guard=GUARD_OFF), obs) != KEEP  # the regret model alone changes
     assert lateral(RegretDriver(guard=GuardParams()), obs) == KEEP
-    assert lateral(RegretDriver(guard=GuardParams(leader_check=False)), obs) != KEEP
+    # (target_speed alone would keep it too: the standing car leaves nothing to win there)
+    assert lateral(RegretDriver(guard=GuardParams(leader_check=False, target_speed=False)), obs) != KEEP
     assert lateral(RegretDriver(guard=GuardParams()), view(**BLOCKED)) != KEEP  # a free lane: it changes
 
 
@@ -140,10 +141,17 @@ def test_a_scenario_takes_its_driver_profiles_guard_and_its_switch(tmp_path):
     (tmp_path / "a.toml").write_text(body + '[driver]\nprofile = "careful.toml"\n')
     (tmp_path / "b.toml").write_text(body + '[driver]\nprofile = "careful.toml"\nguard = false\n')
     (tmp_path / "c.toml").write_text(body + '[driver]\nguard = "no"\n')
+    (tmp_path / "d.toml").write_text(body + '[driver]\nprofile = "careful.toml"\nguard = { dwell_time = 0.0 }\n')
+    (tmp_path / "e.toml").write_text(body + '[driver]\nguard = { dwell_time = -1.0, target_sped = false }\n')
     assert load_scenario(tmp_path / "a.toml").guard == GuardParams(safe_deceleration=2.5)
     assert load_scenario(tmp_path / "b.toml").guard == GuardParams(enabled=False, safe_deceleration=2.5)
-    with pytest.raises(ValueError, match='driver.guard: got "no", expected true or false'):
+    assert load_scenario(tmp_path / "d.toml").guard == GuardParams(safe_deceleration=2.5, dwell_time=0.0)
+    with pytest.raises(ValueError, match='driver.guard: got "no", expected true, false or a table'):
         load_scenario(tmp_path / "c.toml")
+    with pytest.raises(ValueError) as error:
+        load_scenario(tmp_path / "e.toml")
+    assert "driver.guard.dwell_time: must be a number >= 0" in str(error.value)
+    assert "did you mean 'target_speed'" in str(error.value)
 
 
 def test_the_env_takes_the_guard_as_an_override():
