@@ -150,18 +150,25 @@ V1_SCENARIOS = [
 # v2: the same seven situations, each a randomised family (scenarios/v2/): start gaps and
 # speeds, drivers from a population, noisy decisions; ranked by the failure ratio. Its
 # training track is v1's, the very same experiment, so training results serve both.
+# v3: v2's seven families (scenarios/v3/), the MVs with the guard's lane-change discipline
+# (docs/drivers.md#lane-change-discipline); v2 is frozen as it was published. Ranked by the
+# failure ratio, with v1's training track, as v2.
 V2_SCENARIOS = list(V1_SCENARIOS)  # its own list: v1 stays as it is
+V3_SCENARIOS = list(V2_SCENARIOS)  # and v2 as it is
 SUITES = {
     "v1": _suite("v1", V1_SCENARIOS, folder="v1"),
     "v2": _suite(
         "v2", V2_SCENARIOS, folder="v2", training=TrainingTrack(file="v1/paper-two-lane.toml"), ranking="failure"
+    ),
+    "v3": _suite(
+        "v3", V3_SCENARIOS, folder="v3", training=TrainingTrack(file="v1/paper-two-lane.toml"), ranking="failure"
     ),
 }
 CURRENT = "v2"  # the suite new evaluations use and the board shows first
 
 
 def get_suite(version: str) -> Suite:
-    """The suite ``version`` (``"v1"``, ``"v2"``), checked against the installed scenarios."""
+    """The suite ``version`` (``"v1"``, ``"v2"``, ``"v3"``), checked against the installed scenarios."""
     if version not in SUITES:
         raise SuiteError(f"unknown suite {version!r}; suites: {', '.join(SUITES)}")
     suite = SUITES[version]
