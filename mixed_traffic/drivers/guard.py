@@ -55,6 +55,13 @@ blocked again in its new lane while the one it left looks better:
   speed up over time and clears it at every change (LC2013's speed-gain motive, reset by
   ``changed()``), so that a change needs a sustained motive and a fresh one must build
   up before the next: a driver settles in its new lane before it judges again.
+- ``pull_out_room``: behind a standing leader (a lane's end, a stopped car), while a side
+  lane is there and no change is under way, the driver stops this much further back
+  than IDM's standstill gap [m]; 0 switches it off. A vehicle here cannot move sideways
+  at a standstill: from rest, at the actions' 2 m/s^2 and 1.8 m/s, it covers about 9.4 m
+  before it is clear of its lane, so a driver that stopped IDM's 2 m behind the end of
+  its lane could never merge. The default, 12 m, is that distance with a margin (at 8 m
+  some merges still failed, docs/drivers.md#lane-change-discipline).
 - ``ending_lanes``: a driver does not change into a lane that ends anywhere ahead of it
   (a lane drop is signed well before its end), where without it a lane only reads as
   ending within the driver's sensing range; the env builds the observation so
@@ -91,6 +98,7 @@ class GuardParams:
     emergency_deceleration: float = 7.0  # [m/s^2] the hardest a driver brakes
     speed_gain: float = 1.0  # [m/s] the least speed a change must win over the present leader; 0: off
     dwell_time: float = 3.0  # [s] no new change starts this soon after one ended; 0: off
+    pull_out_room: float = 12.0  # [m] kept behind a standing leader, beyond IDM's gap, to steer out; 0: off
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -117,8 +125,9 @@ GUARD_LIMITS = {  # the numbers of [guard]: (unit, largest, meaning); the other 
     "emergency_deceleration": ("m/s^2", 20.0, "the hardest a driver brakes in an emergency"),
     "speed_gain": ("m/s", 20.0, "the least speed a lane change must win over the present leader (0: any gain)"),
     "dwell_time": ("s", 60.0, "after a lane change has ended, no new one starts for this long (0: at once)"),
+    "pull_out_room": ("m", 100.0, "room kept behind a standing leader, beyond IDM's standstill gap (0: none)"),
 }
-GUARD_MAY_BE_ZERO = ("speed_gain", "dwell_time")  # numbers for which 0 is allowed: it switches the part off
+GUARD_MAY_BE_ZERO = ("speed_gain", "dwell_time", "pull_out_room")  # numbers for which 0 is allowed: it switches the part off
 GUARD_OFF = GuardParams(enabled=False)
 GUARD_SWITCHES = tuple(f.name for f in dataclasses.fields(GuardParams) if f.name not in GUARD_LIMITS)
 

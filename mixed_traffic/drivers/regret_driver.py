@@ -23,6 +23,7 @@ from mixed_traffic.drivers.observation import CROSSING, SIDES, MVObs
 from mixed_traffic.drivers.regret import RegretParams, net_advantage_of_floats
 
 LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
+STANDING = 0.5  # [m/s] a leader slower than this stands (the guard's pull-out room is kept behind it)
 # The fields read at every decision, as plain ints: looking up an enum member costs about
 # 75 ns, and every MV's decision and info read some twenty.
 _SPEED, _BEST_SPEED, _LANE, _LANE_OFFSET, _LEADER_GAP, _LEADER_SPEED = map(
@@ -211,7 +212,7 @@ class RegretDriver:
 
     def _longitudinal(self, obs: list[float], lane: int) -> int:
         v, v_b = obs[_SPEED], obs[_BEST_SPEED]
-        wanted = idm_acceleration(v, v_b, self._gap(obs[_LEADER_GAP]), obs[_LEADER_SPEED], self.idm)
+        wanted = idm_acceleration(v, v_b, self._gap(self._leader_gap(obs)), obs[_LEADER_SPEED], self.idm)
         target_lane = self.target_lane
         if target_lane is not None and target_lane != lane:
             _, exists, _, _, front_gap, front_speed = _SIDES["left" if target_lane > lane else "right"]
@@ -231,6 +232,17 @@ class RegretDriver:
         remainder = -a if -a > remainder else remainder  # (comparisons: what max/min give, cheaper)
         self._accel_remainder = a if a < remainder else remainder
         return level
+
+    def _leader_gap(self, obs: list[float]) -> float:
+        """[m] the gap to the own lane's leader as IDM follows it: less the guard's pull-out room behind a
+        standing leader while a side lane is there and no change is under way, so that the driver stops
+        where it can still steer out from a standstill (once it changes, it may use that room)."""
+        gap, g = obs[_LEADER_GAP], self.guard
+        if not g.enabled or not g.pull_out_room or self.target_lane is not None or obs[_LEADER_SPEED] >= STANDING:
+            return gap
+        if gap >= observed_range(self.sensing_range) or not any(obs[side[1]] > 0.5 for side in _SIDES.values()):
+            return gap
+        return gap - g.pull_out_room
 
     def _emergency(self, obs: list[float], lane: int, wanted: float) -> float:
         """[m/s^2] the guard's emergency deceleration behind the leaders IDM follows now (0: none needed)."""
