@@ -54,11 +54,11 @@ from pathlib import Path
 import numpy as np
 
 import mixed_traffic
+from mixed_traffic.benchmark.suite import SuiteError, get_suite
 from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.drivers.observation import MVObs
 from mixed_traffic.drivers.regret_driver import observed_range
 from mixed_traffic.env.neighbours import find_neighbours, lane_end_obstacles
-from mixed_traffic.benchmark.suite import SuiteError, get_suite
 from mixed_traffic.learner import make_learner
 from mixed_traffic.scenarios import builtin_names
 
@@ -295,7 +295,8 @@ def markdown(results: list[dict]) -> str:
         back = f"{back:.1%} ({r['share_reversed_within_15s']:.1%})" if back is not None else "-"
         merges = f"{r['merges_failed']} of {r['must_merge']}" if r["must_merge"] else "-"
         crashes = f"{r['mv_crashes_per_100_episodes']:g}"
-        cells = (r["scenario"], r["episodes"], f"{r['vehicle_km']:.1f}", rate, back, crashes, merges, gaps, share, speeds)
+        counts = (r["scenario"], r["episodes"], f"{r['vehicle_km']:.1f}", rate, back, crashes, merges)
+        cells = (*counts, gaps, share, speeds)
         lines.append("| " + " | ".join(map(str, cells)) + " |")
     return "\n".join(lines)
 

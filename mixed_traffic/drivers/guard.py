@@ -127,7 +127,8 @@ GUARD_LIMITS = {  # the numbers of [guard]: (unit, largest, meaning); the other 
     "dwell_time": ("s", 60.0, "after a lane change has ended, no new one starts for this long (0: at once)"),
     "pull_out_room": ("m", 100.0, "room kept behind a standing leader, beyond IDM's standstill gap (0: none)"),
 }
-GUARD_MAY_BE_ZERO = ("speed_gain", "dwell_time", "pull_out_room")  # numbers for which 0 is allowed: it switches the part off
+# The numbers for which 0 is allowed: it switches the part off.
+GUARD_MAY_BE_ZERO = ("speed_gain", "dwell_time", "pull_out_room")
 GUARD_OFF = GuardParams(enabled=False)
 GUARD_SWITCHES = tuple(f.name for f in dataclasses.fields(GuardParams) if f.name not in GUARD_LIMITS)
 

@@ -66,7 +66,9 @@ def is_blocked(obs, sensing_range: float) -> bool:
     return bool(obs[_LEADER_GAP] < observed_range(sensing_range) and obs[_LEADER_SPEED] < obs[_BEST_SPEED])
 
 
-def side_advantages(obs, params: RegretParams, sensing_range: float, guard: GuardParams = GUARD_OFF) -> dict[str, float]:
+def side_advantages(
+    obs, params: RegretParams, sensing_range: float, guard: GuardParams = GUARD_OFF
+) -> dict[str, float]:
     """e_ck of changing to each side lane that exists, from an MV observation (a numpy row or a list).
 
     Nobody approaching within ``sensing_range`` means ``t_c = inf`` and ``v_f = v_b``;

@@ -18,7 +18,7 @@ from mixed_traffic.scenarios.population import driver_table, named_drivers
 
 
 def guard_value(guard: GuardParams) -> bool | dict:
-    """``[driver] guard`` as the file says it: false (off), true (every part at its default) or the parts that differ."""
+    """``[driver] guard`` as a file says it: false (off), true (every part at its default) or the parts that differ."""
     if not guard.enabled:
         return False
     default = GuardParams()

@@ -142,7 +142,7 @@ def test_a_scenario_takes_its_driver_profiles_guard_and_its_switch(tmp_path):
     (tmp_path / "b.toml").write_text(body + '[driver]\nprofile = "careful.toml"\nguard = false\n')
     (tmp_path / "c.toml").write_text(body + '[driver]\nguard = "no"\n')
     (tmp_path / "d.toml").write_text(body + '[driver]\nprofile = "careful.toml"\nguard = { dwell_time = 0.0 }\n')
-    (tmp_path / "e.toml").write_text(body + '[driver]\nguard = { dwell_time = -1.0, target_sped = false }\n')
+    (tmp_path / "e.toml").write_text(body + "[driver]\nguard = { dwell_time = -1.0, target_sped = false }\n")
     assert load_scenario(tmp_path / "a.toml").guard == GuardParams(safe_deceleration=2.5)
     assert load_scenario(tmp_path / "b.toml").guard == GuardParams(enabled=False, safe_deceleration=2.5)
     assert load_scenario(tmp_path / "d.toml").guard == GuardParams(safe_deceleration=2.5, dwell_time=0.0)

@@ -1,0 +1,25 @@
+"""Suite v3: suite v2's seven families, its MVs with the guard's lane-change discipline; v2 stays as published."""
+
+from pathlib import Path
+
+from mixed_traffic.benchmark import get_suite
+from mixed_traffic.drivers.guard import GuardParams
+from mixed_traffic.scenarios import builtin_folder, load_scenario, load_template
+
+
+def test_v3_plays_its_own_files_under_v2s_names_ranked_as_v2():
+    v2, v3 = get_suite("v2"), get_suite("v3")
+    assert v3.names == v2.names and v3.ranking == v2.ranking == "failure"
+    assert v3.training == v2.training  # the same training experiment
+    for name in v3.names:
+        assert Path(v3.source(name)) == Path(str(builtin_folder())) / "v3" / f"{name}.toml"
+        assert load_template(v3.source(name)).is_random, name
+
+
+def test_v3_differs_from_v2_only_in_the_guard():
+    v2, v3 = get_suite("v2"), get_suite("v3")
+    for name in v3.names:
+        old, new = load_scenario(v2.source(name)), load_scenario(v3.source(name))
+        assert new.guard == GuardParams() != old.guard, name
+        assert old.guard.enabled and not old.guard.target_speed, name
+        assert new.with_overrides(guard=old.guard) == old, name
