@@ -86,7 +86,10 @@ REFERENCES = {
 
 
 def play(env, learner, seed: int) -> dict:
-    """One episode: the MVs' speeds and time gaps at every decision, their lane changes, km, crashes and merges."""
+    """One episode: the MVs' speeds and time gaps at every decision, their lane changes, km, crashes and merges.
+
+    ``env``: a parallel env with ``infos="full"`` (its MV-MV crashes) and ``roster="on_road"``.
+    """
     observations, _ = env.reset(seed=seed)
     s = env.scenario
     period, seen = s.decision_period, observed_range(s.mv_sensing_range)
