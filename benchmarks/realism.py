@@ -273,7 +273,7 @@ def row(r: dict) -> str:
     merges = f"{r['merges_failed']}/{r['must_merge']}" if r["must_merge"] else "-"
     return (
         f"{r['scenario']:<28} {r['episodes']:>4} {r['vehicle_km']:>8.1f} {r['lane_changes']:>5}"
-        f" {(rate if rate is not None else math.nan):>7.3f} {(back if back is not None else math.nan):>7.1%}"
+        f" {(rate if rate is not None else math.nan):>7.3f} {f'{back:.1%}' if back is not None else '-':>7}"
         f" {r['mv_crashes']:>6} {merges:>11} {gap.get('p50', math.nan):>7.2f}"
         f" {gap.get('p5', math.nan):>5.2f} {r['share_time_gap_below_1s'] or 0.0:>6.1%}"
         f" {speed.get('p50', math.nan):>6.1f} {r['seconds']:>6.1f}"
@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.figure.lower().endswith(".png"):
         print(f"--figure must end in .png, got {args.figure!r}", file=sys.stderr)
         return 2
-    plays = [(name, None) for name in args.scenario or ([] if args.suite else builtin_names())]
+    plays = [(name, None) for name in args.scenario or builtin_names()]
     for version in args.suite or []:
         try:
             suite = get_suite(version)

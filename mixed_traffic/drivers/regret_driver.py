@@ -4,8 +4,9 @@ Lane changes follow the regret model (the paper, Sec. III); speed follows IDM to
 driver's best speed ``v_b``; the guard (:mod:`mixed_traffic.drivers.guard`) adds the
 low-level safety the paper leaves to the simulator. One driver object drives one MV and
 keeps its state: the lane change it has started (held until the change ends, or the guard
-gives it up), the remainder of the acceleration quantiser, and the deceleration its brake
-action asks for at this decision (:attr:`RegretDriver.brake_deceleration`).
+gives it up), the time since its last change ended (the guard's dwell time), the remainder
+of the acceleration quantiser, and the deceleration its brake action asks for at this
+decision (:attr:`RegretDriver.brake_deceleration`).
 """
 
 from __future__ import annotations
@@ -128,7 +129,12 @@ class RegretDriver:
     lane's leader, and a vehicle moving into that lane from the other side); a change in
     step 1 that has not crossed the line is given up when that stops being so or somebody
     is alongside; and in an emergency the brake action asks for a harder deceleration,
-    :attr:`brake_deceleration` (the env commands it).
+    :attr:`brake_deceleration` (the env commands it). Its lane-change discipline
+    (docs/drivers.md#lane-change-discipline): in step 3 a side's ``e_ck`` takes the speed the
+    target lane's leader allows for ``v_b`` (``target_speed``) and the side must win
+    ``speed_gain`` over the leader; step 3 waits ``dwell_time`` after a change has ended
+    (the clock: ``decision_period`` a call); and behind a standing leader, while a side
+    lane is there, IDM keeps ``pull_out_room`` more than its standstill gap.
     """
 
     def __init__(
