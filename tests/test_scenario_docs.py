@@ -120,6 +120,8 @@ def test_the_library_conforms_to_the_json_schema_and_a_typo_does_not():
     for name in builtin_names():
         data = tomllib.loads((builtin_folder() / f"{name}.toml").read_text())
         assert conforms(data, schema, schema), name
+    for path in sorted(Path(str(builtin_folder())).glob("v*/*.toml")):  # the suites' own copies too
+        assert conforms(tomllib.loads(path.read_text()), schema, schema), path
     data["road"]["lanse"] = 2
     assert not conforms(data, schema, schema)
     data["road"].pop("lanse")
