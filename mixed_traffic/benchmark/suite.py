@@ -82,6 +82,7 @@ class Suite:
     chunk_episodes: int = 50  # seeds per task of the evaluation grid
     training: TrainingTrack = TrainingTrack()
     ranking: str = "collision"  # what ranks and stops: "collision" ratio, or "failure" ratio (crash or off-road)
+    draft: bool = False  # not yet frozen: its files may still change, and the board takes none of its results
 
     @property
     def names(self) -> list[str]:
@@ -180,18 +181,31 @@ V1_SCENARIOS = [
 # v2: the same seven situations, each a randomised family (scenarios/v2/): start gaps and
 # speeds, drivers from a population, noisy decisions; ranked by the failure ratio. Its
 # training track is v1's, the very same experiment, so training results serve both.
+# v3: v2's seven families (scenarios/v3/), the MVs with the guard's lane-change discipline
+# (docs/drivers.md#lane-change-discipline); v2 is frozen as it was published. Ranked by the
+# failure ratio, with v1's training track, as v2.
 V2_SCENARIOS = list(V1_SCENARIOS)  # its own list: v1 stays as it is
+V3_SCENARIOS = list(V2_SCENARIOS)  # and v2 as it is
 SUITES = {
     "v1": _suite("v1", V1_SCENARIOS, folder="v1"),
     "v2": _suite(
         "v2", V2_SCENARIOS, folder="v2", training=TrainingTrack(file="v1/paper-two-lane.toml"), ranking="failure"
+    ),
+    # v3, a draft until its MVs meet every realism target (docs/drivers.md): its files may change
+    "v3": _suite(
+        "v3",
+        V3_SCENARIOS,
+        folder="v3",
+        training=TrainingTrack(file="v1/paper-two-lane.toml"),
+        ranking="failure",
+        draft=True,
     ),
 }
 CURRENT = "v2"  # the suite new evaluations use and the board shows first
 
 
 def get_suite(version: str) -> Suite:
-    """The suite ``version`` (``"v1"``, ``"v2"``), checked against the installed scenarios."""
+    """The suite ``version`` (``"v1"``, ``"v2"``, ``"v3"``), checked against the installed scenarios."""
     if version not in SUITES:
         raise SuiteError(f"unknown suite {version!r}; suites: {', '.join(SUITES)}")
     suite = SUITES[version]

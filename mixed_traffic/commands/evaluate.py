@@ -131,6 +131,8 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
         for name in args.scenarios or ():
             suite.scenario(name)
         key = args.seed_key_loaded
+        if suite.draft:
+            print(f"mixed-traffic: warning: suite {suite.version} is a draft: its files may change", file=sys.stderr)
         out = _out_path(args.out, submission.name, args.track, batch, suite.version, key is not None)
         journal = _journal(out, submission, suite, key, args)
         bar, progress = _bar(submission.name, not args.no_progress)

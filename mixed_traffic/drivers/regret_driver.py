@@ -4,8 +4,9 @@ Lane changes follow the regret model (the paper, Sec. III); speed follows IDM to
 driver's best speed ``v_b``; the guard (:mod:`mixed_traffic.drivers.guard`) adds the
 low-level safety the paper leaves to the simulator. One driver object drives one MV and
 keeps its state: the lane change it has started (held until the change ends, or the guard
-gives it up), the remainder of the acceleration quantiser, and the deceleration its brake
-action asks for at this decision (:attr:`RegretDriver.brake_deceleration`).
+gives it up), the time since its last change ended (the guard's dwell time), the remainder
+of the acceleration quantiser, and the deceleration its brake action asks for at this
+decision (:attr:`RegretDriver.brake_deceleration`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from mixed_traffic.drivers.observation import CROSSING, SIDES, MVObs
 from mixed_traffic.drivers.regret import RegretParams, net_advantage_of_floats
 
 LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
+STANDING = 0.5  # [m/s] a leader slower than this stands (the guard's pull-out room is kept behind it)
 # The fields read at every decision, as plain ints: looking up an enum member costs about
 # 75 ns, and every MV's decision and info read some twenty.
 _SPEED, _BEST_SPEED, _LANE, _LANE_OFFSET, _LEADER_GAP, _LEADER_SPEED = map(
@@ -65,26 +67,40 @@ def is_blocked(obs, sensing_range: float) -> bool:
     return bool(obs[_LEADER_GAP] < observed_range(sensing_range) and obs[_LEADER_SPEED] < obs[_BEST_SPEED])
 
 
-def side_advantages(obs, params: RegretParams, sensing_range: float) -> dict[str, float]:
+def side_advantages(
+    obs, params: RegretParams, sensing_range: float, guard: GuardParams = GUARD_OFF
+) -> dict[str, float]:
     """e_ck of changing to each side lane that exists, from an MV observation (a numpy row or a list).
 
     Nobody approaching within ``sensing_range`` means ``t_c = inf`` and ``v_f = v_b``;
-    somebody alongside in that lane (a negative gap) gives ``-inf``: keep.
+    somebody alongside in that lane (a negative gap) gives ``-inf``: keep. With the
+    guard's ``target_speed``, the speed a change wins (``v_b`` in ``du_nc``) is the target
+    lane's leader's where it is seen and slower; a side that does not win the guard's
+    ``speed_gain`` over the present leader gives ``-inf`` too. The default, no guard, is
+    the paper's model.
     """
     v_c, v_b = float(obs[_SPEED]), float(obs[_BEST_SPEED])
     v_s = float(obs[_LEADER_SPEED])
+    by_target = guard.enabled and guard.target_speed
+    seen = observed_range(sensing_range)
     advantages = {}
-    for side, (_, exists, rear_gap, rear_speed, front_gap, _) in _SIDES.items():
+    for side, (_, exists, rear_gap, rear_speed, front_gap, front_speed) in _SIDES.items():
         if obs[exists] < 0.5:
             continue
         d = float(obs[rear_gap])
         if d < 0.0 or obs[front_gap] < 0.0:
             advantages[side] = -math.inf
             continue
+        won = v_b  # [m/s] the speed the change wins
+        if by_target and obs[front_gap] < seen and obs[front_speed] < v_b:
+            won = float(obs[front_speed])
+        if not guard.wins(won, v_s):
+            advantages[side] = -math.inf
+            continue
         v_f = float(obs[rear_speed])
         if d >= sensing_range:
             d, v_f = math.inf, v_b
-        advantages[side] = net_advantage_of_floats(v_s, v_c, v_f, v_b, d, params)
+        advantages[side] = net_advantage_of_floats(v_s, v_c, v_f, won, d, params)
     return advantages
 
 
@@ -113,7 +129,12 @@ class RegretDriver:
     lane's leader, and a vehicle moving into that lane from the other side); a change in
     step 1 that has not crossed the line is given up when that stops being so or somebody
     is alongside; and in an emergency the brake action asks for a harder deceleration,
-    :attr:`brake_deceleration` (the env commands it).
+    :attr:`brake_deceleration` (the env commands it). Its lane-change discipline
+    (docs/drivers.md#lane-change-discipline): in step 3 a side's ``e_ck`` takes the speed the
+    target lane's leader allows for ``v_b`` (``target_speed``) and the side must win
+    ``speed_gain`` over the leader; step 3 waits ``dwell_time`` after a change has ended
+    (the clock: ``decision_period`` a call); and behind a standing leader, while a side
+    lane is there, IDM keeps ``pull_out_room`` more than its standstill gap.
     """
 
     def __init__(
@@ -125,6 +146,7 @@ class RegretDriver:
         decision: DecisionRule = DETERMINISTIC,
         stream=None,
         guard: GuardParams = GUARD_OFF,
+        decision_period: float = 0.2,
     ):
         self.params = params
         self.decider = Decider(decision, stream)
@@ -132,24 +154,27 @@ class RegretDriver:
         self.acceleration = acceleration  # [m/s^2] the a_x of the accelerate / brake actions
         self.sensing_range = sensing_range  # [m]
         self.guard = guard
+        self.decision_period = decision_period  # [s] between two calls of act: the clock of the dwell time
         self.reset()
 
     def reset(self) -> None:
         self.target_lane: int | None = None  # the lane a change under way goes to
         self._accel_remainder = 0.0  # [m/s^2] what quantising has not yet delivered
+        self._since_change = math.inf  # [s] since the last lane change ended
         self.brake_deceleration = self.acceleration  # [m/s^2] what the brake action asks for now
         self.decider.end_spell()
 
     def lane_change_advantage(self, obs: np.ndarray) -> dict[str, float]:
-        """e_ck for each side lane the driver could change to now (blocked or not)."""
-        return side_advantages(obs, self.params, self.sensing_range)
+        """e_ck for each side lane the driver could change to now (blocked or not), as its guard judges it."""
+        return side_advantages(obs, self.params, self.sensing_range, self.guard)
 
     def act(self, obs: np.ndarray) -> int:
         # Plain floats from here on: cheaper to index, and round() of a float is an int.
         obs = obs.tolist() if isinstance(obs, np.ndarray) else [float(v) for v in obs]
         lane = round(obs[_LANE])
         blocked = is_blocked(obs, self.sensing_range)
-        if self.target_lane is None and blocked:
+        self._since_change += self.decision_period
+        if self.target_lane is None and blocked and self._settled():
             side = self.decider.choose(self.lane_change_advantage(obs))
             if side is not None and self._safe_to_change(obs, side, start=True):
                 self.target_lane = lane + _SIDES[side][0]
@@ -181,13 +206,21 @@ class RegretDriver:
                 return False
         return True
 
+    def _settled(self) -> bool:
+        """Whether the guard's dwell time since the last change has passed (always, without it)."""
+        g = self.guard
+        return not g.enabled or self._since_change >= g.dwell_time - 1e-9
+
     def _lateral(self, obs: list[float], lane: int) -> int:
+        under_way = self.target_lane is not None
         lateral, self.target_lane = lane_change_step(obs, lane, self.target_lane)
+        if under_way and self.target_lane is None:  # the change has ended, centred in the new lane
+            self._since_change = 0.0
         return lateral
 
     def _longitudinal(self, obs: list[float], lane: int) -> int:
         v, v_b = obs[_SPEED], obs[_BEST_SPEED]
-        wanted = idm_acceleration(v, v_b, self._gap(obs[_LEADER_GAP]), obs[_LEADER_SPEED], self.idm)
+        wanted = idm_acceleration(v, v_b, self._gap(self._leader_gap(obs)), obs[_LEADER_SPEED], self.idm)
         target_lane = self.target_lane
         if target_lane is not None and target_lane != lane:
             _, exists, _, _, front_gap, front_speed = _SIDES["left" if target_lane > lane else "right"]
@@ -207,6 +240,17 @@ class RegretDriver:
         remainder = -a if -a > remainder else remainder  # (comparisons: what max/min give, cheaper)
         self._accel_remainder = a if a < remainder else remainder
         return level
+
+    def _leader_gap(self, obs: list[float]) -> float:
+        """[m] the gap to the own lane's leader as IDM follows it: less the guard's pull-out room behind a
+        standing leader while a side lane is there and no change is under way, so that the driver stops
+        where it can still steer out from a standstill (once it changes, it may use that room)."""
+        gap, g = obs[_LEADER_GAP], self.guard
+        if not g.enabled or not g.pull_out_room or self.target_lane is not None or obs[_LEADER_SPEED] >= STANDING:
+            return gap
+        if gap >= observed_range(self.sensing_range) or not any(obs[side[1]] > 0.5 for side in _SIDES.values()):
+            return gap
+        return gap - g.pull_out_room
 
     def _emergency(self, obs: list[float], lane: int, wanted: float) -> float:
         """[m/s^2] the guard's emergency deceleration behind the leaders IDM follows now (0: none needed)."""

@@ -207,9 +207,21 @@ def round_problem(data: dict, root: str | Path) -> str | None:
     return None
 
 
+def draft_problem(data: dict) -> str | None:
+    """Why results of a draft suite do not go on the board, or None."""
+    from mixed_traffic.benchmark.suite import SUITES
+
+    if SUITES[data["suite"]].draft:
+        return f"suite {data['suite']} is a draft, not yet frozen: the board takes none of its results"
+    return None
+
+
 def check_file(path: Path, data, root: str | Path) -> str | None:
-    """Why a results file does not check out (its figures, its name, its folder, its round), or None."""
-    return results_problem(data) or identity_problem(path, data, root) or round_problem(data, root)
+    """Why a results file does not check out (its figures, its name, its folder, its round, its
+    suite's state), or None."""
+    return (
+        results_problem(data) or identity_problem(path, data, root) or round_problem(data, root) or draft_problem(data)
+    )
 
 
 def read_checked(path: Path, root: str | Path) -> tuple[dict | None, str | None]:
