@@ -23,3 +23,22 @@ def test_v3_differs_from_v2_only_in_the_guard():
         assert new.guard == GuardParams() != old.guard, name
         assert old.guard.enabled and not old.guard.target_speed, name
         assert new.with_overrides(guard=old.guard) == old, name
+
+
+def test_the_board_takes_no_results_of_a_draft_suite(tmp_path):
+    import json
+
+    from mixed_traffic.benchmark import evaluate, load_submission
+    from mixed_traffic.benchmark.leaderboard import load_board
+    from mixed_traffic.benchmark.results import dumps, write_results
+
+    assert get_suite("v3").draft and not get_suite("v2").draft
+    folder = tmp_path / "submissions" / "cruise"
+    folder.mkdir(parents=True)
+    (folder / "submission.toml").write_text('name = "cruise"\n[agent]\nlearner = "cruise"\n')
+    results, _ = evaluate(
+        load_submission(folder), get_suite("v3"), scenarios=["paper-two-lane"], episodes=2, sandboxed=False
+    )
+    (tmp_path / "results").mkdir()
+    write_results(tmp_path / "results" / "cruise.v3.json", json.loads(dumps(results)))
+    assert any("v3 is a draft" in line for line in load_board(tmp_path).refused)
