@@ -43,8 +43,9 @@ COLUMNS = (  # (key in overall, heading, format)
 
 
 CHECKPOINT_NOTE = (
-    "A submission with several checkpoints (one per training seed) plays them in turn, the episode "
-    "of env seed s by checkpoint s mod n; its row above scores them together, this table each alone."
+    "A submission with several checkpoints (one per training seed) plays them in turn, a scenario's "
+    "episode i by checkpoint i mod n (results made before the driving score: the episode of env seed s "
+    "by checkpoint s mod n); its row above scores them together, this table each alone."
 )
 UNSANDBOXED = "unsandboxed"
 UNSANDBOXED_NOTE = (
