@@ -4,6 +4,9 @@ They follow a suite's protocol (its scenarios, its seeds, its stopping rule; v1 
 and come with a submission folder whose files they hash, so that ``leaderboard build`` accepts them.
 """
 
+import shutil
+from pathlib import Path
+
 from mixed_traffic.benchmark import get_suite
 from mixed_traffic.benchmark.leaderboard import results_filename
 from mixed_traffic.benchmark.results import seeds_by_rule, write_results
@@ -89,3 +92,30 @@ def write_board(root, entries, suite: str = "v1", off_roads: dict | None = None)
             name, collisions, ret, *complete, sha=sha, suite=suite, off_roads=(off_roads or {}).get(name, 0)
         )
         write_results(root / "results" / results_filename(name, "deployment", suite), results)
+
+
+STORED = Path(__file__).resolve().parents[1] / "leaderboard"
+
+
+def copy_stored_board(tmp_path) -> Path:
+    """A copy of the stored leaderboard: its results (no timing files), its submissions and its
+    rounds of held-out seeds with their published keys."""
+    root = tmp_path / "board"
+    shutil.copytree(STORED / "submissions", root / "submissions")
+    shutil.copytree(STORED / "keys", root / "keys")
+    shutil.copy(STORED / "rounds.toml", root / "rounds.toml")
+    (root / "results").mkdir()
+    for path in STORED.glob("results/*.json"):
+        if not path.name.endswith(".timing.json"):
+            shutil.copy(path, root / "results" / path.name)
+    return root
+
+
+def build_board(root, capsys) -> tuple[int, list[str]]:
+    """Exit status and error lines of ``leaderboard build``."""
+    from mixed_traffic.cli import main
+
+    status = main(["leaderboard", "build", "--root", str(root)])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return status, [line for line in err.splitlines() if line]

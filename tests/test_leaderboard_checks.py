@@ -12,6 +12,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from leaderboard_fixtures import build_board, copy_stored_board
 
 from mixed_traffic.benchmark import read_results, write_results
 from mixed_traffic.benchmark.scoring import score_overall, score_scenario
@@ -22,22 +23,10 @@ STORED = Path(__file__).resolve().parents[1] / "leaderboard"
 
 @pytest.fixture
 def board(tmp_path):
-    """A copy of the stored leaderboard: its results (no timing files) and its submissions."""
-    root = tmp_path / "board"
-    shutil.copytree(STORED / "submissions", root / "submissions")
-    (root / "results").mkdir()
-    for path in STORED.glob("results/*.json"):
-        if not path.name.endswith(".timing.json"):
-            shutil.copy(path, root / "results" / path.name)
-    return root
+    return copy_stored_board(tmp_path)
 
 
-def build(root, capsys) -> tuple[int, list[str]]:
-    """Exit status and error lines of ``leaderboard build``."""
-    status = main(["leaderboard", "build", "--root", str(root)])
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return status, [line for line in err.splitlines() if line]
+build = build_board
 
 
 def assert_refused(root, capsys, file: str, *fragments: str, also: tuple[str, ...] = ()) -> str:
@@ -195,24 +184,27 @@ def test_results_whose_folder_names_another_submission_are_refused(board, capsys
     toml = board / "submissions" / "cruise" / "submission.toml"
     toml.write_text(toml.read_text().replace('name = "cruise"', 'name = "rule-based"'))
     assert_refused(
-        board, capsys, "cruise.json", "'name' is 'rule-based' but the folder is 'cruise'", also=("cruise.v2.json",)
+        board,
+        capsys,
+        "cruise.json",
+        "'name' is 'rule-based' but the folder is 'cruise'",
+        also=("cruise.v2.held-out.json", "cruise.v2.json"),
     )
 
 
 def test_results_of_a_folder_whose_files_changed_are_refused(board, capsys):
     (board / "submissions" / "ddqn" / "seed-0.pt").write_bytes(b"other weights")
     status, lines = build(board, capsys)
-    assert status == 2 and len(lines) == 5  # both tracks' results of both suites, and the summary
-    for line, name in zip(
-        lines, ("ddqn.json", "ddqn.training.json", "ddqn.v2.json", "ddqn.v2.training.json"), strict=False
-    ):
+    names = ("ddqn.json", "ddqn.training.json", "ddqn.v2.held-out.json", "ddqn.v2.json", "ddqn.v2.training.json")
+    assert status == 2 and len(lines) == len(names) + 1  # every result of ddqn, and the summary
+    for line, name in zip(lines, names, strict=False):
         assert line.startswith(f"mixed-traffic: error: {name}: the files of ") and "not those evaluated" in line
     assert not (board / "README.md").exists()
 
 
 def test_results_without_their_submission_folder_are_refused(board, capsys):
     shutil.rmtree(board / "submissions" / "random")
-    assert_refused(board, capsys, "random.json", "does not exist", also=("random.v2.json",))
+    assert_refused(board, capsys, "random.json", "does not exist", also=("random.v2.held-out.json", "random.v2.json"))
 
 
 def test_results_of_the_training_track_in_a_deployment_file_are_refused(board, capsys):

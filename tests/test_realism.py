@@ -1,14 +1,9 @@
 """benchmarks/realism.py counts what it says on a start whose outcome is known."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 import mixed_traffic
 from mixed_traffic.learner import make_learner
-
-SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "realism.py"
 
 # Green (wants 12.5 m/s) 15 m behind red (content at 5.56 m/s); the ego 10 m behind green
 # in the other lane, all at 5.56 m/s: green changes lanes once, into the ego's lane.
@@ -38,14 +33,6 @@ x = 54.2
 speed = 5.56
 best_speed = 5.56
 """
-
-
-@pytest.fixture(scope="module")
-def realism():
-    spec = importlib.util.spec_from_file_location("realism", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_an_episode_counts_the_lane_change_and_the_gap_to_the_leader(realism, write_scenario):

@@ -7,13 +7,13 @@ on a pipe, or take memory or time in proportion to what the submitter chose to s
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from leaderboard_fixtures import build_board, copy_stored_board
 
 from mixed_traffic.benchmark import results
 from mixed_traffic.benchmark.results import ResultsError, read_results
@@ -91,7 +91,7 @@ def test_a_folder_over_the_size_cap_is_refused_and_the_flag_moves_the_cap(tmp_pa
     (line,) = [x for x in capsys.readouterr().err.splitlines() if x.startswith("mixed-traffic: error:")]
     assert "hold more than 2 MiB" in line
     assert main([*argv[:2], "--submission-mb", "0", *argv[4:]]) == 2
-    assert "--submission-mb must be at least 1" in capsys.readouterr().err
+    assert "--submission-mb: must be a whole number of at least 1" in capsys.readouterr().err
 
 
 MEASURE = """
@@ -140,20 +140,10 @@ def test_a_results_file_with_many_keys_reads_in_linear_time(tmp_path):
 
 @pytest.fixture
 def board(tmp_path):
-    root = tmp_path / "board"
-    shutil.copytree(STORED / "submissions", root / "submissions")
-    (root / "results").mkdir()
-    for path in STORED.glob("results/*.json"):
-        if not path.name.endswith(".timing.json"):
-            shutil.copy(path, root / "results" / path.name)
-    return root
+    return copy_stored_board(tmp_path)
 
 
-def _build(root, capsys) -> tuple[int, list[str]]:
-    status = main(["leaderboard", "build", "--root", str(root)])
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return status, [line for line in err.splitlines() if line]
+_build = build_board
 
 
 def test_build_refuses_an_oversized_or_special_results_file_with_one_line(board):

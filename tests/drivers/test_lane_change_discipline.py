@@ -1,7 +1,6 @@
 """The guard's lane-change discipline: MVs that change lanes for a gain, once, and do not swing back."""
 
 import dataclasses
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -15,18 +14,9 @@ from mixed_traffic.drivers.regret_driver import RegretDriver
 from mixed_traffic.learner import make_learner
 from mixed_traffic.scenarios import builtin_folder, load_scenario
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "realism.py"
 V3 = Path(str(builtin_folder())) / "v3"
 DISCIPLINE_OFF = {"target_speed": False, "speed_gain": 0.0, "dwell_time": 0.0, "pull_out_room": 0.0}
 DISCIPLINE_OFF_ALL = DISCIPLINE_OFF | {"ending_lanes": False}
-
-
-@pytest.fixture(scope="module")
-def realism():
-    spec = importlib.util.spec_from_file_location("realism", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def played(realism, scenario: str, episodes: int) -> list[dict]:
