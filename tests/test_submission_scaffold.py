@@ -94,3 +94,19 @@ def test_baseline_names_resolve_from_any_folder(tmp_path, monkeypatch):
     assert submissions_root("elsewhere") == Path("elsewhere")
     (tmp_path / "leaderboard" / "submissions").mkdir(parents=True)  # a checkout's own folder comes first
     assert submissions_root(None) == Path("leaderboard", "submissions")
+
+
+def test_baseline_names_resolve_from_a_plain_install_in_the_checkouts_venv(tmp_path, monkeypatch):
+    # guards: after the README's quick start (a plain install into the checkout's .venv) the package
+    # lies in site-packages, away from the repository's leaderboard/submissions
+    import sys
+
+    import mixed_traffic
+    from mixed_traffic.commands.evaluate import submissions_root
+
+    checkout = Path(__file__).resolve().parents[1]
+    site = tmp_path / "venv" / "lib" / "python3.11" / "site-packages" / "mixed_traffic" / "__init__.py"
+    monkeypatch.setattr(mixed_traffic, "__file__", str(site))
+    monkeypatch.setattr(sys, "prefix", str(checkout / ".venv"))
+    monkeypatch.chdir(tmp_path)
+    assert submissions_root(None) == checkout / "leaderboard" / "submissions"

@@ -24,13 +24,18 @@ def _out_path(out: str, name: str, track: str, batch: bool, suite: str, held_out
 
 def submissions_root(given: str | None) -> Path:
     """Where submission names are looked up: ``--submissions``; without it ``leaderboard/submissions``
-    here, or else the repository's beside the installed package, so the baselines' names work from
-    any folder."""
+    here, or else the repository's: beside the package (an editable install) or around the
+    virtual environment (the README's ``.venv`` in the checkout, a plain install), so the
+    baselines' names work from any folder."""
     if given is not None:
         return Path(given)
     here = Path("leaderboard", "submissions")
-    repository = Path(mixed_traffic.__file__).resolve().parents[1] / here
-    return here if here.is_dir() or not repository.is_dir() else repository
+    if here.is_dir():
+        return here
+    for repository in (Path(mixed_traffic.__file__).resolve().parents[1], Path(sys.prefix).resolve().parent):
+        if (repository / here).is_dir():
+            return repository / here
+    return here
 
 
 def read_seed_key(path: str | None, evaluating: bool):
