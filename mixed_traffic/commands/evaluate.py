@@ -43,14 +43,11 @@ def read_seed_key(path: str | None, evaluating: bool):
     the package's and the interpreter's folders, which a policy may read."""
     if path is None:
         return None
-    import sys as _sys
-
-    import mixed_traffic
     from mixed_traffic.benchmark.seeds import SeedKey, SeedKeyError
 
     if evaluating:
         where = Path(path).resolve()
-        for folder in (Path(mixed_traffic.__file__).resolve().parents[1], Path(_sys.prefix).resolve()):
+        for folder in (Path(mixed_traffic.__file__).resolve().parents[1], Path(sys.prefix).resolve()):
             if where.is_relative_to(folder):
                 raise CommandError(
                     f"--seed-key {path} lies inside {folder}, which a submitted policy may read; keep the key elsewhere"
