@@ -50,7 +50,8 @@ def read_seed_key(path: str | None, evaluating: bool):
         for folder in (Path(mixed_traffic.__file__).resolve().parents[1], Path(sys.prefix).resolve()):
             if where.is_relative_to(folder):
                 raise CommandError(
-                    f"--seed-key {path} lies inside {folder}, parts of which a submitted policy reads; keep the key elsewhere"
+                    f"--seed-key {path} lies inside {folder}, parts of which a submitted policy reads; "
+                    "keep the key elsewhere"
                 )
     try:
         return SeedKey.from_file(path)
