@@ -15,6 +15,7 @@ import hashlib
 import hmac
 import os
 import secrets
+import stat
 from pathlib import Path
 
 MIN_KEY_BYTES = 16  # a key shorter than this could be guessed
@@ -36,8 +37,11 @@ class SeedKey:
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> SeedKey:
-        """The key in ``path``: its bytes, surrounding whitespace left out."""
+        """The key in ``path``: its bytes, surrounding whitespace left out. Only a regular file is
+        read (a pipe or a device would block or never end)."""
         try:
+            if not stat.S_ISREG(os.stat(path).st_mode):
+                raise SeedKeyError(f"the seed key {path} is not a regular file")
             with open(path, "rb") as handle:
                 secret = handle.read(MAX_KEY_BYTES + 1).strip()
         except OSError as error:

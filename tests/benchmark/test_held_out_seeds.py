@@ -2,6 +2,7 @@
 policy that recognises the public seeds' episodes and replays them."""
 
 import json
+import os
 import textwrap
 
 import pytest
@@ -47,6 +48,11 @@ def test_a_key_file_is_read_without_its_newline_refused_when_short_and_never_ove
     with pytest.raises(SeedKeyError, match="16 to 4096 bytes"):
         SeedKey.from_file(tmp_path / "short.key")
     assert "the first round" not in repr(KEY_A)
+    os.mkfifo(tmp_path / "pipe.key")  # a pipe would block a plain read forever
+    with pytest.raises(SeedKeyError, match="not a regular file"):
+        SeedKey.from_file(tmp_path / "pipe.key")
+    with pytest.raises(SeedKeyError, match="cannot read the seed key"):
+        SeedKey.from_file(tmp_path / "absent.key")
 
 
 REPLAY = '''
