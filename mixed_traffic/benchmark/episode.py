@@ -55,9 +55,13 @@ class _HarshBrakes:
     """MVs behind the ego that brake harder than HARSH_DECELERATION: each spell counts once."""
 
     def __init__(self, snapshot):
-        self.speeds = dict(zip(snapshot.names[1:], snapshot.speed[1:].tolist(), strict=True))
+        self.speeds = self._mv_speeds(snapshot)
         self.braking: set[str] = set()
         self.count = 0
+
+    @staticmethod
+    def _mv_speeds(snapshot) -> dict[str, float]:
+        return dict(zip(snapshot.names[1:], snapshot.speed[1:].tolist(), strict=True))
 
     def update(self, snapshot, period: float) -> None:
         ego_x, ego_y, ego_half = snapshot.x[0], snapshot.y[0], snapshot.length[0] / 2
@@ -72,7 +76,7 @@ class _HarshBrakes:
                 braking.add(name)
         self.count += len(braking - self.braking)
         self.braking = braking
-        self.speeds = dict(zip(snapshot.names[1:], snapshot.speed[1:].tolist(), strict=True))
+        self.speeds = self._mv_speeds(snapshot)
 
 
 def evaluate_episode(
@@ -87,9 +91,9 @@ def evaluate_episode(
     called with the first snapshot, after the env's reset.
     """
     observation, info = env.reset(seed=seed)
-    begin(env.snapshot())
-    trace = hashlib.sha1(np.asarray(observation, dtype=np.float32).tobytes())
     first = env.snapshot()
+    begin(first)
+    trace = hashlib.sha1(np.asarray(observation, dtype=np.float32).tobytes())
     near = _NearEgo()
     near.update(first)
     harsh = _HarshBrakes(first)

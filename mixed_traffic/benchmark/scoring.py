@@ -112,7 +112,12 @@ def mean_interval(values: list[float], exact: bool) -> tuple[float, list[float]]
     else:
         variance = sum((v - mean) ** 2 for v in values) / (n - 1)
         half = Z95 * math.sqrt(variance / n)
-    return _r(mean), [_r(max(0.0, mean - half)), _r(min(1.0, mean + half))]
+    return _r(mean), _clipped(mean, half)
+
+
+def _clipped(mean: float, half: float) -> list[float]:
+    """``mean +- half`` within [0, 1], rounded as results keep it."""
+    return [_r(max(0.0, mean - half)), _r(min(1.0, mean + half))]
 
 
 def _score_figures(records: list[dict], deterministic: bool) -> dict:
@@ -196,8 +201,7 @@ def _stratified_mean_interval(rows: list[dict]) -> list[float]:
     k = len(rows)
     mean = sum(r["score"] for r in rows) / k
     variance = sum(0.0 if r["deterministic"] else r["score_sd"] ** 2 / r["episodes"] for r in rows) / (k * k)
-    half = Z95 * math.sqrt(variance)
-    return [_r(max(0.0, mean - half)), _r(min(1.0, mean + half))]
+    return _clipped(mean, Z95 * math.sqrt(variance))
 
 
 def score_per_checkpoint(scenarios: dict[str, dict], checkpoints: list[str]) -> dict[str, dict]:

@@ -79,12 +79,9 @@ class Board:
     def metric(self) -> str:
         """The overall figure that ranks this board: ``score`` where its entries have the driving
         score, else ``failure_ratio`` or ``collision_ratio`` (results made before it)."""
-        from mixed_traffic.benchmark.suite import SUITES
-
         if any("score" in e.results["overall"] for e in self.entries):
             return "score"
-        suite = SUITES.get(self.suite)
-        return "failure_ratio" if suite is not None and suite.ranking == "failure" else "collision_ratio"
+        return "failure_ratio" if self.failures else "collision_ratio"
 
     @property
     def failures(self) -> bool:
