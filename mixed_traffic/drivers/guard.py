@@ -68,6 +68,29 @@ blocked again in its new lane while the one it left looks better:
   (:mod:`mixed_traffic.env.observe`). SUMO's strategic motive looks ahead along the
   route in the same way (its ``lcStrategic`` lookahead).
 
+- ``follower_check``: a change starts only where the target lane's follower could stop
+  closing on the driver ``EMERGENCY_MIN_GAP`` short of it braking no harder than
+  ``safe_deceleration``: ``closing^2 / (2 (d - 1 m)) <= b_safe``. MOBIL's safety
+  criterion asks this of the new follower (Kesting, Treiber & Helbing 2007), through the
+  follower's IDM; in the kinematic form here it vetoes only the gaps no follower could
+  brake for and leaves the regret model its gap acceptance: an aggressive driver's 8 m
+  ahead of a car closing at 7 m/s (the paper, Sec. III) passes (3.5 m/s^2), where IDM's
+  form would refuse anything within about 26 m. A driver blocked by a lane's end sees a
+  standing leader, whose ``du_nc`` is unbounded (``v_s = 0``), so without this check the
+  regret model merges into any gap at all, 1 m ahead of a car alongside included.
+- ``cut_ins``: a vehicle ahead in a side lane that is moving over into the driver's lane
+  (its lateral speed towards the lane above the observation's crossing threshold,
+  0.5 m/s) is the driver's leader from the moment it starts across, where it is nearer
+  than the leader in the lane: the driver follows it, and brakes for it in an emergency,
+  before its centre is over the line. Without it a driver reacts to a car cutting in
+  only once the car's centre is in its lane, about a second after a driver sees it
+  coming over, and a car that merged from walking pace 10 m ahead of a driver at 8 m/s
+  was hit (docs/drivers.md#lane-change-discipline). SUMO's continuous lane change
+  (``--lanechange.duration``) keeps a changing vehicle on both lanes (its "shadow lane")
+  while it moves over, so that followers in either lane brake for it (SUMO
+  documentation, *Simulation/SublaneModel*); the env builds the observation so
+  (:mod:`mixed_traffic.env.observe`).
+
 ``enabled = false`` switches the guard off whole: the driver is then the regret model
 and IDM alone, as before the guard existed.
 """
@@ -94,6 +117,8 @@ class GuardParams:
     safe_entry: bool = True  # inflow enters only into a safe gap
     target_speed: bool = True  # a change wins the speed the target lane's leader allows, not v_b
     ending_lanes: bool = True  # nobody changes into a lane that ends ahead, seen or not
+    cut_ins: bool = True  # a vehicle ahead moving over into the driver's lane is its leader from the start
+    follower_check: bool = True  # a change needs a gap that the target lane's follower could brake for
     safe_deceleration: float = 4.0  # [m/s^2] b_safe: MOBIL's default
     emergency_deceleration: float = 7.0  # [m/s^2] the hardest a driver brakes
     speed_gain: float = 1.0  # [m/s] the least speed a change must win over the present leader; 0: off
@@ -141,6 +166,17 @@ def can_follow(speed: float, best_speed: float, gap: float, leader_speed: float,
     if gap < 0.0:
         return False
     return idm_acceleration(speed, best_speed, gap, leader_speed, idm) >= -b_safe
+
+
+def can_be_avoided(gap: float, closing: float, b_safe: float) -> bool:
+    """Whether a follower ``gap`` m behind, closing at ``closing`` m/s, could stop closing ``EMERGENCY_MIN_GAP``
+    short braking no harder than ``b_safe``; a negative gap (alongside) never could."""
+    if gap < 0.0:
+        return False
+    if closing <= 0.0:
+        return True
+    room = gap - EMERGENCY_MIN_GAP
+    return room > 0.0 and closing * closing / (2.0 * room) <= b_safe
 
 
 def emergency_deceleration(

@@ -19,12 +19,20 @@ import numpy as np
 from mixed_traffic.common.actions import ACCELERATE, BRAKE, HOLD, KEEP, LEFT, RIGHT, action_index
 from mixed_traffic.drivers.decision import DETERMINISTIC, Decider, DecisionRule
 from mixed_traffic.drivers.following import IDMParams, idm_acceleration
-from mixed_traffic.drivers.guard import GUARD_OFF, GuardParams, can_follow, emergency_deceleration
+from mixed_traffic.drivers.guard import (
+    EMERGENCY_MIN_GAP,
+    GUARD_OFF,
+    GuardParams,
+    can_be_avoided,
+    can_follow,
+    emergency_deceleration,
+)
 from mixed_traffic.drivers.observation import CROSSING, SIDES, MVObs
 from mixed_traffic.drivers.regret import RegretParams, net_advantage_of_floats
 
 LANE_CHANGE_DONE_OFFSET = 0.3  # [m] a change ends once this close to the new lane's centre
 STANDING = 0.5  # [m/s] a leader slower than this stands (the guard's pull-out room is kept behind it)
+CRAWL = 2.0  # [m/s] changing away from a standing leader, a driver keeps at least this pace until it must stop
 # The fields read at every decision, as plain ints: looking up an enum member costs about
 # 75 ns, and every MV's decision and info read some twenty.
 _SPEED, _BEST_SPEED, _LANE, _LANE_OFFSET, _LEADER_GAP, _LEADER_SPEED = map(
@@ -32,6 +40,14 @@ _SPEED, _BEST_SPEED, _LANE, _LANE_OFFSET, _LEADER_GAP, _LEADER_SPEED = map(
 )
 _SIDES = {side: tuple(map(int, fields)) for side, fields in SIDES.items()}  # SIDES with plain ints
 _CROSSING = {side: tuple(map(int, fields)) for side, fields in CROSSING.items()}
+
+
+def _stopping(speed: float, gap: float, threshold: float, free: float) -> float:
+    """[m/s^2] ``free`` while stopping ``EMERGENCY_MIN_GAP`` short of a standing obstacle ``gap`` m ahead
+    needs a deceleration of at most ``threshold``; beyond that, the deceleration it needs (negative)."""
+    room = gap - EMERGENCY_MIN_GAP
+    needed = speed * speed / (2.0 * room) if room > 0.0 else math.inf
+    return free if needed <= threshold else -needed
 
 
 def lane_change_step(obs: np.ndarray, lane: int, target_lane: int | None) -> tuple[int, int | None]:
@@ -191,12 +207,15 @@ class RegretDriver:
         g = self.guard
         if not g.enabled:
             return True
-        _, exists, rear_gap, _, front_gap, front_speed = _SIDES[side]
+        _, exists, rear_gap, rear_speed, front_gap, front_speed = _SIDES[side]
         if obs[exists] < 0.5:
             return False
         if not start and (obs[rear_gap] < 0.0 or obs[front_gap] < 0.0):
             return False  # somebody alongside in the target lane
         v, v_b, seen = obs[_SPEED], obs[_BEST_SPEED], observed_range(self.sensing_range)
+        if start and g.follower_check and obs[rear_gap] < seen:
+            if not can_be_avoided(obs[rear_gap], obs[rear_speed] - v, g.safe_deceleration):
+                return False
         if g.leader_check and obs[front_gap] < seen:
             if not can_follow(v, v_b, obs[front_gap], obs[front_speed], self.idm, g.safe_deceleration):
                 return False
@@ -220,8 +239,12 @@ class RegretDriver:
 
     def _longitudinal(self, obs: list[float], lane: int) -> int:
         v, v_b = obs[_SPEED], obs[_BEST_SPEED]
-        wanted = idm_acceleration(v, v_b, self._gap(self._leader_gap(obs)), obs[_LEADER_SPEED], self.idm)
         target_lane = self.target_lane
+        wanted = idm_acceleration(v, v_b, self._gap(self._leader_gap(obs)), obs[_LEADER_SPEED], self.idm)
+        if self._pulling_out(obs, lane):  # keep the pace the change needs; stop only just short of the leader
+            keep = 0.0 if v >= CRAWL else idm_acceleration(v, v_b, None, v_b, self.idm)
+            floor = _stopping(v, obs[_LEADER_GAP], self.acceleration / 2, keep)
+            wanted = floor if floor > wanted else wanted
         if target_lane is not None and target_lane != lane:
             _, exists, _, _, front_gap, front_speed = _SIDES["left" if target_lane > lane else "right"]
             if obs[exists] > 0.5:
@@ -241,6 +264,19 @@ class RegretDriver:
         self._accel_remainder = a if a < remainder else remainder
         return level
 
+    def _pulling_out(self, obs: list[float], lane: int) -> bool:
+        """Whether the driver is changing away from a standing leader in its lane, with the guard's pull-out room.
+
+        IDM would brake such a driver to a stop ``min_gap`` behind the leader before the
+        change is through, and a vehicle cannot move sideways at a standstill: it would
+        stand across the line for good. The driver keeps its pace instead and brakes only
+        as hard as stopping just short of the leader needs (:func:`_stopping`).
+        """
+        g, target_lane = self.guard, self.target_lane
+        if not g.enabled or not g.pull_out_room or target_lane is None or target_lane == lane:
+            return False
+        return obs[_LEADER_SPEED] < STANDING and obs[_LEADER_GAP] < observed_range(self.sensing_range)
+
     def _leader_gap(self, obs: list[float]) -> float:
         """[m] the gap to the own lane's leader as IDM follows it: less the guard's pull-out room behind a
         standing leader while a side lane is there and no change is under way, so that the driver stops
@@ -254,7 +290,7 @@ class RegretDriver:
 
     def _emergency(self, obs: list[float], lane: int, wanted: float) -> float:
         """[m/s^2] the guard's emergency deceleration behind the leaders IDM follows now (0: none needed)."""
-        leaders = [(obs[_LEADER_GAP], obs[_LEADER_SPEED])]
+        leaders = [(self._leader_gap(obs), obs[_LEADER_SPEED])]  # keeping the pull-out room, where it is kept
         target_lane = self.target_lane
         if target_lane is not None and target_lane != lane:
             _, exists, _, _, front_gap, front_speed = _SIDES["left" if target_lane > lane else "right"]

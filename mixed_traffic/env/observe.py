@@ -27,7 +27,9 @@ side lane that ends within ``lane_end_horizon`` ahead (the MV's sensing range, o
 the guard's ``ending_lanes``, the whole road) reads as absent (``*_EXISTS = 0``): a
 driver does not change into a lane it knows is ending. A vehicle two
 lanes over counts as moving into the lane between when its lateral speed towards it is
-above ``CROSSING_SPEED``.
+above ``CROSSING_SPEED``; with the guard's ``cut_ins``, a vehicle ahead in a side lane
+moving so into the MV's own lane is the MV's leader where it is nearer than the one in
+its lane.
 """
 
 from __future__ import annotations
@@ -112,7 +114,17 @@ _SIDE_STEPS = tuple(step for step, *_ in SIDES.values())  # lane steps of the si
 
 
 def mv_observations(
-    speed, y, x, nb: Neighbours, road: Road, sensing_range: float, best_speed, bounds, vy=None, lane_end_horizon=None
+    speed,
+    y,
+    x,
+    nb: Neighbours,
+    road: Road,
+    sensing_range: float,
+    best_speed,
+    bounds,
+    vy=None,
+    lane_end_horizon=None,
+    cut_ins: bool = False,
 ):
     """(n_mv, MV_OBS_SIZE) float32: row i is vehicle i + 1's view (layout: MVObs).
 
@@ -120,7 +132,9 @@ def mv_observations(
     vehicles'; ``best_speed``: the MVs'; ``vy``: the vehicles' lateral speeds [m/s]
     (without them nobody reads as crossing); ``lane_end_horizon`` [m]: a side lane that
     ends within this ahead reads as absent (default: ``sensing_range``; ``inf``: any lane
-    that ends ahead). Rows are built as floats, one MV at a time, then clipped to
+    that ends ahead); ``cut_ins`` (the guard's part of that name; needs ``vy``): a side
+    lane's leader moving into the MV's lane, nearer than the leader in it, is the MV's
+    leader. Rows are built as floats, one MV at a time, then clipped to
     ``bounds`` (from :func:`mv_observation_bounds`) in place, in numpy.
     """
     n_lanes, lane_width, n_vehicles = road.n_lanes, road.lane_width, len(y)
@@ -136,7 +150,19 @@ def mv_observations(
         lane = nb.lane[i]
         front, front_gap, rear, rear_gap = nb.front[i], nb.front_gap[i], nb.rear[i], nb.rear_gap[i]
         values += (speed[i], v_b, lane, y[i] - (lane + 0.5) * lane_width)  # road.lane_center
-        values += seen(front[lane], front_gap[lane], v_b)
+        leader, leader_gap = front[lane], front_gap[lane]
+        if cut_ins and vy is not None:  # a side lane's leader coming over counts from when it starts across
+            for step in _SIDE_STEPS:
+                side = lane + step
+                if 0 <= side < n_lanes:
+                    j = front[side]
+                    if (
+                        0 <= j < n_vehicles
+                        and vy[j] * step < -CROSSING_SPEED
+                        and (leader < 0 or front_gap[side] < leader_gap)
+                    ):
+                        leader, leader_gap = j, front_gap[side]
+        values += seen(leader, leader_gap, v_b)
         for step in _SIDE_STEPS:  # a side lane that is not there, or seen to end, reads as zeros
             side = lane + step
             if 0 <= side < n_lanes and (endless[side] or lane_ends[side] - x[i] > horizon):

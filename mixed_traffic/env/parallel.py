@@ -317,6 +317,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self._period, self._max_decisions = s.decision_period, s.max_decisions  # read at every step
         # How far ahead an MV knows a side lane ends: the whole road with the guard's ending_lanes.
         self._horizon = math.inf if s.guard.enabled and s.guard.ending_lanes else s.mv_sensing_range
+        self._cut_ins = s.guard.enabled and s.guard.cut_ins  # a side lane's vehicle coming over is a leader
         self._crashed = [False] * len(starts)
         self._entered = [-math.inf] * len(starts)  # [s] when each vehicle entered (inflow)
         hit_by, off_road = self._hits([])
@@ -498,7 +499,17 @@ class MixedTrafficParallelEnv(ParallelEnv):
             self._crashed = [was or out or bool(h) for was, out, h in zip(self._crashed, off_road, hit_by, strict=True)]
 
         mv_obs = observe.mv_observations(
-            seen_speed, k.y, k.x, nb, road, s.mv_sensing_range, self._best_speed, self._mv_bounds, k.vy, self._horizon
+            seen_speed,
+            k.y,
+            k.x,
+            nb,
+            road,
+            s.mv_sensing_range,
+            self._best_speed,
+            self._mv_bounds,
+            k.vy,
+            self._horizon,
+            self._cut_ins,
         )
         if self.observations == "shared":  # everyone's affordance indicators on the ego's scale, and its kind
             steers, throttles, max_steer = self.world.steer, self.world.throttle, s.vehicle.max_steer

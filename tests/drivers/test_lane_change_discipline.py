@@ -7,16 +7,19 @@ import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.common.actions import ACCELERATE, KEEP, LEFT, RIGHT, split
-from mixed_traffic.drivers.guard import GuardParams
+from mixed_traffic.common.actions import ACCELERATE, BRAKE, KEEP, LEFT, RIGHT, split
+from mixed_traffic.drivers.guard import GuardParams, can_be_avoided
 from mixed_traffic.drivers.observation import MV_OBS_SIZE, MVObs
 from mixed_traffic.drivers.regret_driver import RegretDriver
+from mixed_traffic.env.neighbours import find_neighbours
+from mixed_traffic.env.observe import mv_observation_bounds, mv_observations
 from mixed_traffic.learner import make_learner
 from mixed_traffic.scenarios import builtin_folder, load_scenario
+from mixed_traffic.world.road import Road
 
 V3 = Path(str(builtin_folder())) / "v3"
 DISCIPLINE_OFF = {"target_speed": False, "speed_gain": 0.0, "dwell_time": 0.0, "pull_out_room": 0.0}
-DISCIPLINE_OFF_ALL = DISCIPLINE_OFF | {"ending_lanes": False}
+DISCIPLINE_OFF_ALL = DISCIPLINE_OFF | {"ending_lanes": False, "cut_ins": False, "follower_check": False}
 
 
 def played(realism, scenario: str, episodes: int) -> list[dict]:
@@ -157,3 +160,60 @@ def test_the_paper_scenarios_and_suite_v2_keep_the_discipline_off_and_v3_has_it_
     for path in sorted((folder / "v3").glob("*.toml")):
         assert load_scenario(path).guard == GuardParams(), path.name
     assert load_scenario("heterogeneous-drivers").guard == GuardParams()
+
+
+def test_a_change_needs_a_gap_the_follower_could_brake_for():
+    assert can_be_avoided(8.0, 7.0, 4.0)  # the aggressive driver's gap ahead of a car closing at 7 m/s
+    assert not can_be_avoided(0.8, 1.34, 4.0)  # 0.8 m ahead of a car closing at 1.3 m/s: nobody could stop
+    assert can_be_avoided(0.8, -2.0, 4.0) and not can_be_avoided(-0.5, -2.0, 4.0)
+    # Near a lane's end (a standing leader) at 2 m/s, a car 5 m behind in the lane to the left at 8 m/s.
+    at_the_end = view(SPEED=2.0, BEST_SPEED=12.0, LEADER_GAP=20.0, LEADER_SPEED=0.0, LEFT_EXISTS=1.0)
+    at_the_end[MVObs.LEFT_REAR_GAP], at_the_end[MVObs.LEFT_REAR_SPEED] = 5.0, 8.0  # 4.5 m/s^2 to stop short
+    at_the_end[MVObs.LEFT_FRONT_SPEED] = at_the_end[MVObs.LEFT_CROSSING_SPEED] = 12.0
+    assert lateral(driver(), at_the_end) == KEEP
+    assert lateral(driver(follower_check=False), at_the_end) == LEFT  # v_s = 0: the regret model takes any gap
+
+
+def test_with_cut_ins_a_car_coming_over_from_a_side_lane_is_the_leader():
+    road = Road(length=300.0, n_lanes=2, lane_width=3.5)
+    x, y, length, width = [10.0, 100.0, 108.0], [1.75, 5.25, 2.6], [4.5] * 3, [1.8] * 3
+    nb = find_neighbours(x, y, length, width, road)
+    bounds = mv_observation_bounds(road, 60.0)
+
+    def leader_gap(vy_coming_over: float, cut_ins: bool) -> float:
+        speed, vy = [10.0, 10.0, 4.0], [0.0, 0.0, vy_coming_over]
+        views = mv_observations(speed, y, x, nb, road, 60.0, [12.0, 12.0], bounds, vy, None, cut_ins)
+        return float(views[0][MVObs.LEADER_GAP])  # the MV at 100 m in the left lane
+
+    assert leader_gap(1.0, cut_ins=True) == pytest.approx(108.0 - 100.0 - 4.5)
+    assert leader_gap(1.0, cut_ins=False) == pytest.approx(60.0)  # nobody until it is over the line
+    assert leader_gap(0.2, cut_ins=True) == pytest.approx(60.0)  # not moving over: not a leader
+    assert leader_gap(-1.0, cut_ins=True) == pytest.approx(60.0)  # moving away
+
+
+def test_changing_away_from_a_standing_leader_the_driver_keeps_its_pace():
+    def longitudinal(**parts) -> int:
+        d = driver(**parts)
+        d.target_lane = 1  # a change to the left under way, its centre still in lane 0
+        crawling = view(SPEED=1.5, BEST_SPEED=10.0, LEADER_GAP=3.0, LEADER_SPEED=0.0, LEFT_EXISTS=1.0)
+        crawling[MVObs.LANE_OFFSET] = 1.0
+        crawling[MVObs.LEFT_REAR_SPEED] = crawling[MVObs.LEFT_FRONT_SPEED] = 10.0
+        return split(d.act(crawling))[1]
+
+    assert longitudinal(pull_out_room=0.0) == BRAKE  # IDM stops it 2 m behind, across the line for good
+    assert longitudinal() == ACCELERATE  # below the crawl pace, and it can still stop short: on it goes
+
+
+# Episodes of suite v3's lane drop in which, before the follower check, cut-ins and the pull-out pace,
+# two MVs collided (a merge from walking pace ahead of a car at 8 m/s, a merge 1 m ahead of a car
+# alongside) or a merging MV stood across the line at the end of its lane for the rest of the episode.
+HARD_MERGES = [75, 86, 96, 120, 128, 180]
+
+
+def test_mvs_merge_at_the_lane_drop_without_colliding_or_standing_across_the_line(realism):
+    env = mixed_traffic.parallel_env(str(V3 / "lane-drop.toml"), infos="full", roster="on_road")
+    learner = make_learner("rule-based", env.template)
+    counts = [realism.play(env, learner, seed) for seed in HARD_MERGES]
+    env.close()
+    assert [c["mv_crashes"] for c in counts] == [0] * len(HARD_MERGES)
+    assert [c["merges_failed"] for c in counts] == [0] * len(HARD_MERGES)
