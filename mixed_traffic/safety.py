@@ -11,8 +11,17 @@ At each decision, for a :class:`~mixed_traffic.env.snapshot.TrafficSnapshot`:
    has now (a constant-velocity projection: nobody starts a change, and a change under way
    goes on at its measured rate); ``"oracle"``, each MV's own policy asked on its actual
    observation, the lateral part of the action it is about to take (the ego env's
-   snapshot carries it: ``TrafficSnapshot.mv_lateral_actions``). MVs keep their current
-   speed.
+   snapshot carries it: ``TrafficSnapshot.mv_lateral_actions``); ``"worst-case"``, every
+   MV may change lanes at any instant, to either side: over the horizon it is taken to be
+   anywhere within ``lateral_speed * t`` of where it is now, so at instant ``t`` it occupies
+   every lane that band touches (an MV's lateral speed never exceeds a lane change's, so
+   this covers whatever it does). MVs keep their current speed.
+
+   The regret model's parameters for ``"regret"`` (``driver_model``, :data:`DRIVER_MODELS`):
+   ``"table-i"`` (the default), the paper's Table I driver for every MV; ``"scenario"``, the
+   parameters the scenario's MVs share (Table I's where they differ): an oracle of
+   parameters, told what the MVs are; or the path of a driver profile file, such as one
+   ``mixed-traffic drivers fit`` wrote from observed decisions.
 2. **Project** the MVs and the ego, for each of the 9 actions, over ``t_pred`` with Euler
    steps of ``dt``: ``v_x += a_x dt; x += v_x dt; y += v_y dt`` (speeds never below 0).
 3. **Label** an action unsafe if at some projected instant the ego and an MV share a lane
@@ -30,7 +39,11 @@ At each decision, for a :class:`~mixed_traffic.env.snapshot.TrafficSnapshot`:
    ``sqrt(2 a_x d_s)`` (8.5 m/s with the paper's numbers) before it hits the MV.
 4. **Replace** an unsafe action: a lane change or an off-road action becomes lane keeping
    (same longitudinal part); an acceleration becomes deceleration; anything else, or a
-   replacement that is still unsafe, becomes "keep lane and decelerate".
+   replacement that is still unsafe, becomes "keep lane and decelerate", the fallback.
+   With ``fallback_deceleration`` above the action's ``acceleration`` the fallback brakes
+   that hard (the car's emergency braking, say): it is projected so in step 2, and the
+   learner asks the env for it (``ego_brake_deceleration``) when it sends the fallback in
+   place of an unsafe action. An action that itself brakes keeps the action's deceleration.
 
 All 9 actions are judged in one vectorised pass, so :meth:`SafetySupervisor.safe_actions`
 is as cheap as judging one.
@@ -53,7 +66,8 @@ from mixed_traffic.env.snapshot import TrafficSnapshot
 from mixed_traffic.scenarios import Scenario
 
 CHANGING_SPEED = 0.3  # [m/s] an MV moving sideways faster than this is changing lanes
-PREDICTIONS = ("regret", "none", "constant", "oracle")  # how the MVs' lateral moves are predicted (step 1)
+PREDICTIONS = ("regret", "none", "constant", "oracle", "worst-case")  # how the MVs' lateral moves are predicted
+DRIVER_MODELS = ("table-i", "scenario")  # the regret parameters assumed for every MV; or a profile file's path
 SAFE_FALLBACK = action_index(KEEP, BRAKE)  # keep lane and decelerate
 _LATERAL_PART = np.array([split(a)[0] for a in range(N_ACTIONS)])  # 0 right, 1 keep, 2 left, per action
 _LONGITUDINAL_PART = np.array([split(a)[1] for a in range(N_ACTIONS)])  # 0 brake, 1 hold, 2 accelerate
@@ -80,6 +94,7 @@ class Verdict:
     reason: str | None  # "off-road", "mv-lane-change", "ego-lane-change", "following" or None
     mv: str | None  # the MV in conflict, if any
     still_unsafe: bool = False  # even the replacement was judged unsafe
+    hard_brake: bool = False  # the replacement is the fallback at the supervisor's fallback_deceleration
 
 
 @dataclass(frozen=True)
@@ -92,6 +107,12 @@ class Judgement:
     near: np.ndarray  # (m,) indices (among the MVs) of the MVs checked; from n_mv on, lane-end walls
     mv_lateral_speed: np.ndarray  # (n_mv,) [m/s] predicted lateral speeds (0 for MVs not checked)
     names: tuple[str, ...]  # the ego's, the MVs', then the checked walls' ("end of lane 0")
+    fallback_unsafe: bool | None = None  # the fallback at fallback_deceleration; None: as unsafe[SAFE_FALLBACK]
+
+    @property
+    def fallback_is_unsafe(self) -> bool:
+        """Whether the fallback the supervisor sends (at its own deceleration) is judged unsafe."""
+        return bool(self.unsafe[SAFE_FALLBACK] if self.fallback_unsafe is None else self.fallback_unsafe)
 
     def why(self, action: int) -> tuple[str | None, str | None]:
         """(reason, MV name) for an action: reason is "off-road", "mv-lane-change",
@@ -110,11 +131,13 @@ class SafetySupervisor:
     """Vetoes and replaces unsafe ego actions; see the module docstring.
 
     ``params`` are the regret parameters it assumes for every MV (the paper: all
-    drivers are the same, Table I); ``t_pred`` [s], ``d_s`` [m] and ``dt`` [s] the
-    prediction; ``lateral_speed`` [m/s] and ``acceleration`` [m/s^2] the actions'.
-    ``prediction`` is one of :data:`PREDICTIONS`; ``braking_margin`` and
-    ``exempt_followers`` are this supervisor's departures from the paper (both on by
-    default; off, the paper's rule).
+    drivers are the same, Table I) and ``driver_model`` the name of where they came from
+    (recorded in :meth:`settings`; :meth:`from_scenario` resolves it); ``t_pred`` [s],
+    ``d_s`` [m] and ``dt`` [s] the prediction; ``lateral_speed`` [m/s] and
+    ``acceleration`` [m/s^2] the actions'; ``fallback_deceleration`` [m/s^2] the fallback's
+    braking (None: ``acceleration``, the action's). ``prediction`` is one of
+    :data:`PREDICTIONS`; ``braking_margin`` and ``exempt_followers`` are this supervisor's
+    departures from the paper (both on by default; off, the paper's rule).
     """
 
     def __init__(
@@ -129,15 +152,24 @@ class SafetySupervisor:
         braking_margin: bool = True,
         prediction: str = "regret",
         exempt_followers: bool = True,
+        driver_model: str = "table-i",
+        fallback_deceleration: float | None = None,
     ):
         if not (t_pred > 0 and dt > 0 and d_s >= 0):
             raise ValueError(f"need t_pred > 0, dt > 0 and d_s >= 0; got t_pred={t_pred}, dt={dt}, d_s={d_s}")
         if prediction not in PREDICTIONS:
             raise ValueError(f"prediction must be one of {', '.join(PREDICTIONS)}; got {prediction!r}")
+        fallback = acceleration if fallback_deceleration is None else fallback_deceleration
+        if isinstance(fallback, bool) or not isinstance(fallback, (int, float)) or not fallback >= acceleration:
+            raise ValueError(
+                f"fallback_deceleration must be a number of m/s^2 at least the action's {acceleration}; "
+                f"got {fallback_deceleration!r}"
+            )
         self.prediction, self.exempt_followers = prediction, bool(exempt_followers)
         self.t_pred, self.d_s, self.dt = t_pred, d_s, dt
         self.lateral_speed, self.acceleration = lateral_speed, acceleration
-        self.params = params
+        self.fallback_deceleration = float(fallback)
+        self.params, self.driver_model = params, str(driver_model)
         self.mv_sensing_range = mv_sensing_range
         self.braking_margin = braking_margin
         steps = max(1, int(round(t_pred / dt)))
@@ -146,6 +178,11 @@ class SafetySupervisor:
         self._horizon = steps * dt  # [s]
         parts = np.array([-1.0, 0.0, 1.0])[:, None]  # right / brake, keep / hold, left / accelerate
         self._dv = parts * acceleration * self._kdt  # (3, K) [m/s] speed change per longitudinal part (v_x += a_x dt)
+        self._hard_fallback = self.fallback_deceleration > acceleration
+        if self._hard_fallback:  # a fourth longitudinal part: the fallback's braking
+            self._dv = np.concatenate((self._dv, -self.fallback_deceleration * self._kdt[None]))  # (4, K)
+        self._decelerations = np.array([acceleration] * 3 + [self.fallback_deceleration] * self._hard_fallback)
+        self._spread = lateral_speed * self._kdt if prediction == "worst-case" else None  # (K,) [m]
         self._dy = parts * lateral_speed * self._kdt  # (3, K) [m] lateral shift per lateral part
         self._dy_first_last = self._dy[:, 0].tolist(), self._dy[:, -1].tolist()
         self._no_conflict = np.zeros((N_ACTIONS, 0, steps), dtype=bool)  # no MV near: (9, 0, K)
@@ -153,11 +190,10 @@ class SafetySupervisor:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, **overrides) -> SafetySupervisor:
-        """The scenario's horizon, threshold, prediction and action sizes; ``overrides`` replace
-        any of them. The regret parameters assumed for every MV are those its MVs share (the
-        regret model fitted to the scenario's drivers), Table I's where they differ."""
+        """The scenario's horizon, threshold, prediction, driver model and action sizes;
+        ``overrides`` replace any of them. ``driver_model`` (:func:`resolve_driver_model`)
+        gives the regret parameters assumed for every MV, unless ``params`` is given."""
         settings = dict(
-            params=shared_driver(scenario),
             t_pred=scenario.safety.t_pred,
             d_s=scenario.safety.d_s,
             dt=scenario.dt,
@@ -165,14 +201,19 @@ class SafetySupervisor:
             acceleration=scenario.acceleration,
             mv_sensing_range=scenario.mv_sensing_range,
             prediction=scenario.safety.prediction,
+            driver_model=scenario.safety.driver_model,
         )
         settings.update(overrides)
+        if "params" not in overrides:
+            settings["params"] = resolve_driver_model(settings["driver_model"], scenario)
         return cls(**settings)
 
     def settings(self) -> dict:
         """What decides this supervisor's verdicts, as plain values (a run records them)."""
         return {
+            "driver_model": self.driver_model,
             "params": dataclasses.asdict(self.params),
+            "fallback_deceleration": self.fallback_deceleration,
             "t_pred": self.t_pred,
             "d_s": self.d_s,
             "dt": self.dt,
@@ -190,6 +231,8 @@ class SafetySupervisor:
         mvs = range(len(snapshot.x) - 1) if mvs is None else np.asarray(mvs).tolist()
         predicted = np.zeros(len(mvs))
         lateral_speeds = snapshot.lateral_speed.tolist()
+        if self.prediction == "worst-case":  # not a speed: judge() spreads each MV over the lanes it can reach
+            return predicted
         if self.prediction == "constant":
             for n, m in enumerate(mvs):
                 predicted[n] = lateral_speeds[m + 1]
@@ -252,7 +295,7 @@ class SafetySupervisor:
         # Only MVs that could come within d_s over the horizon matter: those closer than
         # d_s plus what the gap can close by (and, with the braking margin, the room to brake).
         extent, horizon = self.d_s + max(lengths), self._horizon
-        speed_change, braking, two_a = a * horizon, self.braking_margin, 2 * a
+        speed_change, braking, two_a = self.fallback_deceleration * horizon, self.braking_margin, 2 * a
 
         def within_reach(other_x: float, other_speed: float) -> bool:
             closing = abs(other_speed - v0) + speed_change  # [m/s] at most
@@ -270,8 +313,9 @@ class SafetySupervisor:
             return Judgement(off_road.copy(), off_road, self._no_conflict, _NO_MVS, _zeros(len(xs) - 1), names)
         near = np.array(near, dtype=np.intp)
         mv_vy = np.zeros(len(xs) - 1)
-        # The ego per longitudinal part (brake, hold, accelerate) and per lateral part
-        # (right, keep, left): (3, K). Speeds never drop below 0.
+        # The ego per longitudinal part (brake, hold, accelerate, and with a harder fallback
+        # its braking: L = 3 or 4) and per lateral part (right, keep, left): (L, K) and
+        # (3, K). Speeds never drop below 0.
         ego_v = np.maximum(v0 + self._dv, 0.0)
         ego_x = x0 + np.add.accumulate(ego_v, axis=1) * dt
         ego_y = y0 + self._dy
@@ -279,9 +323,11 @@ class SafetySupervisor:
         # The others at constant speed: (m, K).
         i = near + 1
         other_x, other_v, other_y, other_length, other_width = x[i], np.maximum(v[i], 0.0), y[i], length[i], width[i]
-        if crossing:  # per action: (3 lateral, 1, K) against the edges per longitudinal part (3, K)
+        fallback_off_road = off[1]
+        if crossing:  # per action: (3 lateral, 1, K) against the edges per longitudinal part (L, K)
             low, high = road_edges(road, ego_x + float(length[0]) / 2)
-            off_road = ((ego_y[:, None] - half < low) | (ego_y[:, None] + half > high)).any(axis=2).reshape(N_ACTIONS)
+            off_grid = ((ego_y[:, None] - half < low) | (ego_y[:, None] + half > high)).any(axis=2)  # (3, L)
+            off_road, fallback_off_road = off_grid[:, :3].reshape(N_ACTIONS), bool(off_grid[1, -1])
         if walls:  # after the MVs, as standing vehicles: speed and lateral speed 0
             columns = np.array([(*wall[:4], 0.0, 0.0) for wall in walls]).T
             ours = (other_x, other_y, other_length, other_width, other_v, near_vy)
@@ -299,28 +345,34 @@ class SafetySupervisor:
         lane_width = road.lane_width
         ys = np.concatenate((ego_y, mv_y))
         halves = np.concatenate(((half, half, half), other_width / 2))[:, None]
+        if self._spread is not None:  # worst-case: each MV (not a wall) anywhere within lateral_speed * t
+            is_mv = np.arange(len(near)) < len(near) - len(walls)
+            halves = halves + np.concatenate(((False,) * 3, is_mv))[:, None] * self._spread
         lo, hi = np.floor((ys - halves) / lane_width), np.ceil((ys + halves) / lane_width)
         top, bottom = np.minimum(hi[:3, None], hi[3:]), np.maximum(lo[:3, None], lo[3:])
         overlap = top > bottom
         # The ego enters a lane it is not in now, and the MV is in that lane.
         now_lo, now_hi = math.floor((y0 - half) / lane_width), math.ceil((y0 + half) / lane_width)
         entering = overlap & ((top > now_hi) | (bottom < now_lo))
-        # Per longitudinal part: (3, m, K).
+        # Per longitudinal part: (L, m, K).
         dx = mv_x - ego_x[:, None]
         gap = np.abs(dx) - ((length[0] + other_length) / 2)[:, None]
         ahead = dx > 0.0
         ahead_or_alongside = ahead | (gap < 0.0)
         if self.braking_margin:  # the ego must still be able to brake to the speed of an MV ahead
             closing = np.maximum(ego_v[:, None] - mv_v, 0.0)
-            too_close = gap < self.d_s + np.where(ahead, closing * closing / (2 * a), 0.0)
+            room = closing * closing / (2 * self._decelerations[:, None, None])
+            too_close = gap < self.d_s + np.where(ahead, room, 0.0)
         else:
             too_close = gap < self.d_s
-        # Action = 3 * lateral part + longitudinal part (mixed_traffic.common.actions): (3, 3, m, K) -> (9, m, K).
+        # Action = 3 * lateral part + longitudinal part (mixed_traffic.common.actions): (3, L, m, K) -> (9, m, K),
+        # and the harder fallback (keep lane, L's fourth part) apart.
         sharing = overlap[:, None] & ahead_or_alongside if self.exempt_followers else overlap[:, None]
-        conflict = (sharing | entering[:, None]) & too_close
-        conflict = conflict.reshape(N_ACTIONS, len(near), len(self._k))
+        grid = (sharing | entering[:, None]) & too_close
+        conflict = grid[:, :3].reshape(N_ACTIONS, len(near), len(self._k))
         unsafe = off_road | conflict.any(axis=(1, 2))
-        return Judgement(unsafe, off_road, conflict, near, mv_vy, names)
+        fallback = bool(fallback_off_road or grid[KEEP, 3].any()) if self._hard_fallback else None
+        return Judgement(unsafe, off_road, conflict, near, mv_vy, names, fallback)
 
     # --- decisions ---------------------------------------------------------------------
 
@@ -338,13 +390,35 @@ class SafetySupervisor:
             return Verdict(action, False, action, None, None)
         candidate = int(replacements(j)[action])
         reason, mv = j.why(action)
-        return Verdict(action, True, candidate, reason, mv, bool(j.unsafe[candidate]))
+        fallback = candidate == SAFE_FALLBACK
+        still_unsafe = j.fallback_is_unsafe if fallback else bool(j.unsafe[candidate])
+        return Verdict(action, True, candidate, reason, mv, still_unsafe, fallback and self._hard_fallback)
 
     def reachable(self, snapshot: TrafficSnapshot, judgement: Judgement | None = None) -> np.ndarray:
         """(9,) bool: the actions that can reach the env in ``snapshot``, i.e. what the 9
         proposals become (a safe one itself, an unsafe one its replacement)."""
         j = self.judge(snapshot) if judgement is None else judgement
         return _rules(j.unsafe, j.off_road)[1].copy()
+
+
+def resolve_driver_model(driver_model: str, scenario: Scenario) -> RegretParams:
+    """The regret parameters a supervisor assumes for every MV, by ``driver_model``:
+    ``"table-i"`` the paper's Table I driver, ``"scenario"`` :func:`shared_driver` (an oracle
+    of parameters), otherwise the path of a driver profile file (one ``drivers fit`` wrote).
+    A bad name or file raises ``ValueError`` with one line that says what is allowed."""
+    if driver_model == "table-i":
+        return RegretParams()
+    if driver_model == "scenario":
+        return shared_driver(scenario)
+    from mixed_traffic.scenarios.profile import ProfileError, load_profile, looks_like_path
+
+    allowed = f"{', '.join(DRIVER_MODELS)} or the path of a driver profile .toml file"
+    if not isinstance(driver_model, str) or not looks_like_path(driver_model):
+        raise ValueError(f"driver_model must be {allowed}; got {driver_model!r}")
+    try:
+        return load_profile(driver_model).params
+    except ProfileError as error:
+        raise ValueError(f"driver_model: {error}") from None
 
 
 def shared_driver(scenario: Scenario) -> RegretParams:

@@ -327,20 +327,23 @@ def test_the_paper_family_falls_on_both_sides_of_the_decision_boundary():
     assert 10 <= sum(sides) <= 30
 
 
-def test_the_supervisor_assumes_the_drivers_the_scenarios_mvs_share():
+def test_the_scenario_driver_model_assumes_the_drivers_the_scenarios_mvs_share():
     aggressive = mixed_traffic.load_scenario("paper-two-lane-aggressive")
-    assert SafetySupervisor.from_scenario(aggressive).params == aggressive.mvs[0].driver != RegretParams()
+    told = SafetySupervisor.from_scenario(aggressive, driver_model="scenario")
+    assert told.params == aggressive.mvs[0].driver != RegretParams()
     mixed = mixed_traffic.load_scenario("heterogeneous-drivers")  # three profiles: the paper's Table I driver
-    assert SafetySupervisor.from_scenario(mixed).params == RegretParams()
+    assert SafetySupervisor.from_scenario(mixed, driver_model="scenario").params == RegretParams()
 
 
-def supervised_random_collisions(scenario: str, prediction: str, episodes: int) -> tuple[int, int]:
+def supervised_random_collisions(
+    scenario: str, prediction: str, episodes: int, driver_model: str = "table-i"
+) -> tuple[int, int]:
     """(collisions, episodes in which green changed lanes at the first decision) of a random
-    ego behind the supervisor with ``prediction``."""
+    ego behind the supervisor with ``prediction`` (and ``driver_model``)."""
     import numpy as np
 
     env = mixed_traffic.ego_env(scenario)
-    supervisor = SafetySupervisor.from_scenario(env.scenario, prediction=prediction)
+    supervisor = SafetySupervisor.from_scenario(env.scenario, prediction=prediction, driver_model=driver_model)
     rng = np.random.default_rng(0)
     collisions = changes_at_once = 0
     for episode in range(episodes):
@@ -356,9 +359,12 @@ def supervised_random_collisions(scenario: str, prediction: str, episodes: int) 
 
 
 def test_on_the_aggressive_family_only_a_supervisor_that_predicts_the_decision_keeps_a_random_ego_safe():
-    # green cuts in with room for an ego that brakes at its decision, not for one that waits to see it move
-    regret, changes = supervised_random_collisions("paper-two-lane-aggressive", "regret", 40)
-    assert regret == 0 and 10 <= changes <= 35  # both sides of the boundary
+    # green cuts in with room for an ego that brakes at its decision, not for one that waits to see it move;
+    # the regret prediction does so when it is told the aggressive drivers' parameters
+    told, changes = supervised_random_collisions("paper-two-lane-aggressive", "regret", 40, driver_model="scenario")
+    assert told == 0 and 10 <= changes <= 35  # both sides of the boundary
+    # the paper's Table I driver (the default) waits for more room than these drivers do
+    assert supervised_random_collisions("paper-two-lane-aggressive", "regret", 40)[0] > 0
     assert supervised_random_collisions("paper-two-lane-aggressive", "oracle", 40)[0] == 0
     assert supervised_random_collisions("paper-two-lane-aggressive", "none", 40)[0] > 0
     assert supervised_random_collisions("paper-two-lane-aggressive", "constant", 40)[0] > 0

@@ -454,9 +454,19 @@ SAFETY = Key(
             "prediction",
             "string",
             "how the MVs' lane changes are predicted: regret (the paper's), none (only changes under way), "
-            "constant (every MV keeps its lateral speed), oracle (each MV's own next action)",
+            "constant (every MV keeps its lateral speed), oracle (each MV's own next action), "
+            "worst-case (every MV may be in any lane it can reach within the horizon)",
             default(SafetyConfig, "prediction"),
-            choices=("regret", "none", "constant", "oracle"),
+            choices=("regret", "none", "constant", "oracle", "worst-case"),
+            since=2,
+        ),
+        Key(
+            "driver_model",
+            "driver_model",
+            "the regret parameters the supervisor assumes for every MV: table-i (the paper's Table I driver), "
+            "scenario (the parameters the scenario's MVs share: an oracle of parameters), or the path of a "
+            "driver profile file (one drivers fit wrote), relative to the scenario file",
+            default(SafetyConfig, "driver_model"),
             since=2,
         ),
     ),

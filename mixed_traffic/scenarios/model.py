@@ -83,6 +83,7 @@ class SafetyConfig:
     t_pred: float = 0.7  # [s] prediction horizon
     d_s: float = 18.0  # [m] same-lane gap below which a projected state is unsafe
     prediction: str = "regret"  # how MVs' lane changes are predicted: mixed_traffic.safety.PREDICTIONS
+    driver_model: str = "table-i"  # the regret parameters assumed for every MV: safety.DRIVER_MODELS or a profile path
 
 
 @dataclass(frozen=True)

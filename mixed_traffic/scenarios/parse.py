@@ -104,6 +104,7 @@ def expected(key: Key) -> str:
         "number": "a number",
         "integer": "an integer",
         "string": "a string",
+        "driver_model": "table-i, scenario or the path of a driver profile .toml file",
         "boolean": "true or false",
         "table": "a table",
         "tables": "an array of tables",
@@ -261,6 +262,8 @@ class Checker:
             return self.number(value, key, path)
         if kind == "terminations":
             return self.terminations(value, path)
+        if kind == "driver_model":
+            return self.driver_model(value, key, path)
         python_type = {"string": str, "boolean": bool}[kind]
         if not isinstance(value, python_type):
             self.problem(path, f"got {show(value)}, expected {expected(key)}")
@@ -468,6 +471,21 @@ class Checker:
             f"profiles: {', '.join(known)} (or a path to a profile .toml file)",
         )
         return INVALID
+
+    def driver_model(self, value: Any, key: Key, path: str) -> Any:
+        """``table-i``, ``scenario``, or a profile file's path (relative to the scenario file's
+        folder), which must load: kept as the path it resolves to."""
+        from mixed_traffic.safety import DRIVER_MODELS
+
+        if value in DRIVER_MODELS:
+            return value
+        if not isinstance(value, str) or not looks_like_path(value):
+            self.problem(path, f"got {show(value)}, expected {expected(key)}")
+            return INVALID
+        candidate = Path(value)
+        if self.base_dir is not None and not candidate.is_absolute():
+            candidate = self.base_dir / candidate
+        return value if self.profile_file(value, path) is INVALID else str(candidate)
 
     def profile_file(self, name: str, path: str) -> Any:
         """The regret parameters of a profile file, its path relative to the scenario file's folder."""

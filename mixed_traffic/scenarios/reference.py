@@ -76,6 +76,8 @@ def _value(key: Key, path: str) -> dict:
         return {"enum": list(key.choices), "default": key.default, "description": description}
     if key.kind in ("string", "boolean"):
         return {"type": key.kind, "description": description}
+    if key.kind == "driver_model":
+        return {"type": "string", "default": key.default, "description": description}
     plain = {"type": key.kind}
     if key.minimum is not None:
         plain["exclusiveMinimum" if key.exclusive else "minimum"] = key.minimum
