@@ -405,6 +405,7 @@ class SafeDDQN(DDQN):
         self._last_rows: dict[int, list[int]] = {}  # the buffer rows of the env's last transition (and
         # its credited proposal), whose s' is the state that env acts in next
         self._credited: dict[int, int] = {}  # the proposal to credit with the outcome of the env's next step
+        self._hard_brake: dict[int, bool] = {}  # the env's last action is the fallback at its harder deceleration
 
     def settings(self) -> dict:
         return {
@@ -415,6 +416,11 @@ class SafeDDQN(DDQN):
             "credit_fallback": self.credit_fallback,
             "supervisor": self.supervisor.settings(),
         }
+
+    def brake_deceleration(self, env_index: int = 0) -> float | None:
+        """The supervisor's ``fallback_deceleration`` where the last action sent to env
+        ``env_index`` is its fallback in place of an unsafe action; otherwise None."""
+        return self.supervisor.fallback_deceleration if self._hard_brake.get(env_index) else None
 
     @property
     def interventions(self) -> int:
@@ -448,6 +454,7 @@ class SafeDDQN(DDQN):
         judgement = self.supervisor.judge(snapshot)
         verdict = self.supervisor.check(proposed, snapshot, judgement)
         self.last_verdict = verdict
+        self._hard_brake[env_index] = verdict.hard_brake
         last_rows = self._last_rows.pop(env_index, [])
         if explore and self.masked_targets and last_rows:  # this state is the last one's s'
             reachable = self.supervisor.reachable(snapshot, judgement)

@@ -4,6 +4,7 @@ A learner is what the training loop (:mod:`mixed_traffic.learning.training`) and
 evaluation drive. They call, per decision::
 
     action = learner.act(observation, snapshot, explore=True)   # snapshot: env.snapshot()
+    env.ego_brake_deceleration = learner.brake_deceleration()  # None but for a harder brake
     ...env.step(action)...
     learner.observe(Transition(observation, action, reward, next_observation, terminated))
     learner.update()
@@ -76,6 +77,12 @@ class Learner(ABC):
     @abstractmethod
     def act(self, observation: np.ndarray, snapshot: TrafficSnapshot | None = None, explore: bool = False) -> int:
         """The action to send to the env; ``explore`` is True while training."""
+
+    def brake_deceleration(self, env_index: int = 0) -> float | None:
+        """[m/s^2] how hard the ego is to brake if the action ``act`` just gave (for env
+        ``env_index``) brakes; None (the default): as the action does, at the scenario's
+        ``acceleration``. The loops hand it to the env (``EgoEnv.ego_brake_deceleration``)."""
+        return None
 
     def observe(self, transition: Transition) -> None:
         """Take in what the last action led to."""

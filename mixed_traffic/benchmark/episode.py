@@ -107,6 +107,7 @@ def evaluate_episode(
     terminated = truncated = False
     while not (terminated or truncated):
         action = checked_action(learner.act(observation, env.snapshot(), explore=explore))
+        env.ego_brake_deceleration = learner.brake_deceleration()
         next_observation, reward, terminated, truncated, info = env.step(action)
         if explore:
             learner.observe(Transition(observation, action, reward, next_observation, terminated))

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from mixed_traffic.cli import CommandError
-from mixed_traffic.commands.values import COUNT, SEED
+from mixed_traffic.commands.values import COUNT, POSITIVE, SEED
 
 
 def cmd_train(args) -> int:
@@ -60,6 +60,10 @@ def supervision_options(args) -> dict:
     supervisor = {name: getattr(args, name) for name in SUPERVISOR_SWITCHES if getattr(args, name) is not None}
     if args.supervisor_prediction is not None:
         supervisor["prediction"] = args.supervisor_prediction
+    if args.driver_model is not None:
+        supervisor["driver_model"] = checked_driver_model(args.driver_model)
+    if args.fallback_deceleration is not None:
+        supervisor["fallback_deceleration"] = args.fallback_deceleration
     options = {name: getattr(args, name) for name in LEARNER_SWITCHES if getattr(args, name) is not None}
     if args.paper_faithful:
         options["paper_faithful"] = True
@@ -71,11 +75,29 @@ def supervision_options(args) -> dict:
         options["n_step"] = args.n_step
     supervised = {key: value for key, value in options.items() if key != "n_step"}
     if supervised and args.agent not in SUPERVISED:
-        flags = ("supervisor_prediction", *SUPERVISOR_SWITCHES, *LEARNER_SWITCHES)
+        flags = (
+            "supervisor_prediction",
+            "driver_model",
+            "fallback_deceleration",
+            *SUPERVISOR_SWITCHES,
+            *LEARNER_SWITCHES,
+        )
         named = [name for name in flags if getattr(args, name) is not None] + ["paper_faithful"] * args.paper_faithful
         given = ", ".join("--" + name.replace("_", "-") for name in named)
         raise CommandError(f"{given}: only for a supervised learner ({', '.join(SUPERVISED)}), not {args.agent!r}")
     return options
+
+
+def checked_driver_model(value: str) -> str:
+    """``--driver-model``: table-i, scenario, or a driver profile file that loads (one line if not)."""
+    from mixed_traffic.safety import DRIVER_MODELS, resolve_driver_model
+
+    if value not in DRIVER_MODELS:
+        try:
+            resolve_driver_model(value, None)  # a file: read now, not after the first epochs
+        except ValueError as error:
+            raise CommandError(f"--driver-model: {error}") from None
+    return value
 
 
 def os_error_line(error: OSError) -> str:
@@ -196,6 +218,21 @@ def register(commands) -> None:
         choices=PREDICTIONS,
         help="safe-ddqn: how the supervisor predicts the MVs' lane changes (default: the scenario's [safety] "
         "prediction, regret)",
+    )
+    train.add_argument(
+        "--driver-model",
+        metavar="MODEL",
+        help="safe-ddqn: the regret parameters the supervisor assumes for every MV: table-i (the paper's "
+        "Table I driver), scenario (the parameters the scenario's MVs share: an oracle of parameters), or "
+        "the path of a driver profile file such as drivers fit writes (default: the scenario's [safety] "
+        "driver_model, table-i)",
+    )
+    train.add_argument(
+        "--fallback-deceleration",
+        type=POSITIVE,
+        metavar="A",
+        help="safe-ddqn: [m/s^2] how hard the supervisor's fallback (keep lane and brake) brakes, at least "
+        "the action's acceleration; 7 is the MVs' emergency braking (default: the action's, 2)",
     )
     train.add_argument(
         "--paper-faithful",

@@ -72,6 +72,18 @@ class EgoEnv(gym.Env):
         return self.parallel.scenario
 
     @property
+    def ego_brake_deceleration(self) -> float | None:
+        """[m/s^2] how hard the ego's brake action decelerates from the next step on; None (the
+        default): the scenario's ``acceleration``. See MixedTrafficParallelEnv."""
+        return self.parallel.ego_brake_deceleration
+
+    @ego_brake_deceleration.setter
+    def ego_brake_deceleration(self, value: float | None) -> None:
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0):
+            raise ValueError(f"ego_brake_deceleration must be None or a positive number of m/s^2, got {value!r}")
+        self.parallel.ego_brake_deceleration = None if value is None else float(value)
+
+    @property
     def mv_policies(self):
         """The MVs' policies, by name; replace one to change how that MV drives."""
         return self.parallel.mv_policies

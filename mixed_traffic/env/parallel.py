@@ -84,6 +84,12 @@ needs pygame (the ``render`` extra): without it the env refuses the mode at
 construction. ``render()`` takes an optional ``mode``, as some wrappers pass it: None or
 the env's ``render_mode``.
 
+**The ego's brake** (:attr:`MixedTrafficParallelEnv.ego_brake_deceleration`). An MV's brake
+action decelerates at its policy's ``brake_deceleration`` when its guard asks for more (an
+emergency); the ego's brake action decelerates at the scenario's ``acceleration`` unless
+whoever drives the ego sets ``ego_brake_deceleration`` [m/s^2] before the step (a safety
+supervisor's harder fallback, say). It holds for every step until set back to None.
+
 To drive only the ego, fill the MVs' actions from their policies (``RegretDriver``
 by default, in :attr:`MixedTrafficParallelEnv.mv_policies`)::
 
@@ -262,6 +268,7 @@ class MixedTrafficParallelEnv(ParallelEnv):
         self._renderer = None
         self._last = None  # as of the last reset or step: (names, MV views, time, hits, off-road, lateral)
         self.drivers: dict = {}  # this episode's Driver of every MV and scheduled entrant, by name
+        self.ego_brake_deceleration: float | None = None  # [m/s^2] the ego's brake action's; None: acceleration
         self.np_random, _ = seeding.np_random()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -403,6 +410,8 @@ class MixedTrafficParallelEnv(ParallelEnv):
             for i, name in enumerate(self._names[1:], start=1):
                 if longitudinal[i] == act.BRAKE:
                     a_x[i] = -getattr(policies[name], "brake_deceleration", s.acceleration)
+        if self.ego_brake_deceleration is not None and longitudinal[0] == act.BRAKE:
+            a_x[0] = -self.ego_brake_deceleration
         contacts = []
         for _ in range(s.decision_steps):
             self.controller.apply(v_y, a_x, s.dt)

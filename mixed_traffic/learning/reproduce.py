@@ -143,6 +143,15 @@ def check_learner_settings(folder: Path, variant: str, seed: int, plan: Plan) ->
         return  # no run yet, or one Run reports unreadable itself
     if trained is None:  # a run.json from before learner settings were recorded
         return
+    agent, options = _asked(variant, plan)
+    scenario = mixed_traffic.ego_env(plan.scenario).scenario
+    today = make_learner(agent, scenario, seed=seed, **options).settings()
+    supervisor = trained.get("supervisor")
+    if isinstance(supervisor, dict):  # what a supervisor made before these settings existed had
+        supervisor.setdefault("fallback_deceleration", scenario.acceleration)
+        # the parameters its scenario's MVs share: the same run as today's where they are today's too
+        same = supervisor.get("params") == today.get("supervisor", {}).get("params")
+        supervisor.setdefault("driver_model", today["supervisor"]["driver_model"] if same else "scenario")
     for path, value in SETTINGS_ADDED.items():  # what a run made before a setting existed had
         *parents, name = path.split(".")
         record = trained
@@ -150,9 +159,6 @@ def check_learner_settings(folder: Path, variant: str, seed: int, plan: Plan) ->
             record = record.get(parent) if isinstance(record, dict) else None
         if isinstance(record, dict):
             record.setdefault(name, value)
-    agent, options = _asked(variant, plan)
-    scenario = mixed_traffic.ego_env(plan.scenario).scenario
-    today = make_learner(agent, scenario, seed=seed, **options).settings()
     changed = differences(trained, today, "learner_settings")
     if changed:
         raise RunError(

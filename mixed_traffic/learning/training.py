@@ -132,6 +132,7 @@ def play_episode(env, learner: Learner, seed: int, explore: bool) -> dict[str, A
     terminated = truncated = False
     while not (terminated or truncated):
         action = learner.act(observation, env.snapshot(), explore=explore)
+        env.ego_brake_deceleration = learner.brake_deceleration()
         next_observation, reward, terminated, truncated, info = env.step(action)
         if explore:
             learner.observe(Transition(observation, action, reward, next_observation, terminated))
@@ -177,11 +178,17 @@ def play_round(envs, learner: Learner, seeds: list[int]) -> list[dict[str, Any]]
     totals, steps, speeds = [0.0] * n, [0] * n, [0.0] * n
     ended: list[tuple[dict, bool] | None] = [None] * n
     playing = list(range(n))
+    brakes: list[float | None] = [None] * count  # each sub-env's ego_brake_deceleration as last set
     while playing:
         snapshots = envs.call("snapshot")
         actions = np.full(count, IDLE_ACTION)
+        asked: list[float | None] = [None] * count
         for i in playing:
             actions[i] = learner.act(observations[i], snapshots[i], explore=True, env_index=i)
+            asked[i] = learner.brake_deceleration(env_index=i)
+        if asked != brakes:  # (set only on a change: with async sub-envs each call is a round trip)
+            envs.set_attr("ego_brake_deceleration", asked)
+            brakes = asked
         next_observations, rewards, terminated, truncated, infos = envs.step(actions)
         for i in playing:
             reward = float(rewards[i])
@@ -247,6 +254,21 @@ class RunInterrupted(RunError):
         return type(self), (str(self), self.signum)
 
 
+def pinned_supervisor(folder: Path, options: dict) -> dict:
+    """``options`` for resuming the run in ``folder``: a run whose supervisor was made before
+    its driver model was a setting assumed the parameters its scenario's MVs share, and goes
+    on doing so (``driver_model = "scenario"``) unless ``options`` say otherwise."""
+    try:
+        trained = json.loads((folder / "run.json").read_text(encoding="utf-8"))["learner_settings"]["supervisor"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return dict(options)
+    if not isinstance(trained, dict) or "driver_model" in trained:
+        return dict(options)
+    supervisor = dict(options.get("supervisor") or {})
+    supervisor.setdefault("driver_model", "scenario")
+    return {**options, "supervisor": supervisor}
+
+
 class Run:
     """One training run in one folder, which it locks (:class:`~mixed_traffic.common.fileio.FolderLock`)
     from construction until :meth:`run` returns or :meth:`close`."""
@@ -258,13 +280,15 @@ class Run:
         self.checkpoint = self.folder / "checkpoint.pt"
         self.env = mixed_traffic.ego_env(config.scenario)
         self.eval_env = mixed_traffic.ego_env(config.scenario)
-        options = dict(config.options)
+        options = dict(config.options) if not resume else pinned_supervisor(self.folder, config.options)
         if config.device != "cpu":  # learners without a device (random, cruise...) run on the CPU
             options["device"] = config.device
         try:
             self.learner = make_learner(config.agent, self.env.scenario, seed=config.seed, **options)
         except TypeError as error:  # an option the learner does not take
             raise RunError(f"{config.agent} cannot be made with {sorted(options)}: {error}") from None
+        except ValueError as error:  # an option's value it does not take
+            raise RunError(f"{config.agent}: {error}") from None
         self.envs = None  # with num_envs > 1, while running: the vector env the rounds are played on
         if config.num_envs > 1 and not self.learner.many_envs:
             raise RunError(
