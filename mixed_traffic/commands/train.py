@@ -145,6 +145,7 @@ def cmd_reproduce(args) -> int:
         ("seeds", tuple(args.seeds) if args.seeds else None),
         ("variants", variants or None),
         ("scenario", args.scenario),
+        ("driver_model", checked_driver_model(args.driver_model) if args.driver_model else None),
     )
     overrides = {k: v for k, v in given if v}
     if overrides:
@@ -281,6 +282,12 @@ def register(commands) -> None:
         f"ConvRL). Variants: {', '.join(VARIANTS)}",
     )
     reproduce.add_argument("--scenario", help="built-in name or .toml path (default: paper-two-lane)")
+    reproduce.add_argument(
+        "--driver-model",
+        metavar="MODEL",
+        help="the supervised variants' driver model: table-i, scenario (an oracle of parameters; the stored "
+        "ablations were made so) or a driver profile file (default: the scenario's, table-i)",
+    )
     reproduce.add_argument("--workers", type=COUNT, help="parallel training processes (default: the CPU count)")
     reproduce.add_argument(
         "--ray",

@@ -78,6 +78,7 @@ class Plan:
     eval_episodes: int = 3
     epsilon_decay_epochs: int = PAPER_EPSILON_DECAY
     variants: tuple[str, ...] = ABLATION
+    driver_model: str | None = None  # the supervised variants' driver model (None: the scenario's, table-i)
 
     def __post_init__(self):
         unknown = [v for v in self.variants if v not in VARIANTS]
@@ -127,6 +128,8 @@ SETTINGS_ADDED = {"config.n_step": 1}
 def _asked(variant: str, plan: Plan) -> tuple[str, dict]:
     """The learner and the options a variant's runs are trained with under ``plan``."""
     agent, options = VARIANTS[variant]
+    if plan.driver_model is not None and agent == "safe-ddqn":
+        options = {**options, "supervisor": {"driver_model": plan.driver_model, **options.get("supervisor", {})}}
     return agent, {"epsilon_decay_epochs": plan.epsilon_decay_epochs, **options}
 
 
