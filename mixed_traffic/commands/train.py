@@ -146,12 +146,23 @@ def cmd_reproduce(args) -> int:
         ("variants", variants or None),
         ("scenario", args.scenario),
         ("driver_model", checked_driver_model(args.driver_model) if args.driver_model else None),
+        ("variant_file", args.variant_file),
     )
     overrides = {k: v for k, v in given if v}
-    if overrides:
-        plan = Plan(**{**plan.__dict__, **overrides})
+    if args.variant_file and not variants:  # the file's variants, all of them
+        from mixed_traffic.learning.reproduce import read_variants
+
+        try:
+            overrides["variants"] = tuple(read_variants(args.variant_file))
+        except ValueError as error:
+            raise CommandError(str(error)) from None
+    try:
+        if overrides:
+            plan = Plan(**{**plan.__dict__, **overrides})
         if "epochs" in overrides and not args.quick:  # keep the paper's schedule in proportion: 1000 of 1500
             plan = Plan(**{**plan.__dict__, "epsilon_decay_epochs": max(1, round(plan.epochs * 2 / 3))})
+    except ValueError as error:
+        raise CommandError(str(error)) from None
     from mixed_traffic.common.jobs import RayUnavailable
     from mixed_traffic.learner import CheckpointError
     from mixed_traffic.learning.reproduce import Stopped
@@ -274,14 +285,19 @@ def register(commands) -> None:
     reproduce.add_argument(
         "--variants",
         nargs="+",
-        choices=(*VARIANT_GROUPS, *VARIANTS),
         metavar="VARIANT",
         help="what to train: variants by name, or groups (ablation: SafeRL with each prediction, paper-faithful "
         "SafeRL and ConvRL, the default; departures: SafeRL with one departure off each; additions: the "
         "paper-faithful SafeRL, alone and with one departure on each; table4: SafeRL and "
-        f"ConvRL). Variants: {', '.join(VARIANTS)}",
+        f"ConvRL). Variants: {', '.join(VARIANTS)}, and those of --variant-file",
     )
     reproduce.add_argument("--scenario", help="built-in name or .toml path (default: paper-two-lane)")
+    reproduce.add_argument(
+        "--variant-file",
+        metavar="TOML",
+        help="more variants, as [variants.NAME] tables of a learner and its options (see read_variants); "
+        "name them in --variants",
+    )
     reproduce.add_argument(
         "--driver-model",
         metavar="MODEL",

@@ -33,6 +33,7 @@ import numpy as np
 from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.common.jobs import run_jobs
 from mixed_traffic.learning.training import RunError, differences, read_jsonl, signals_handled_by, train, write_json
+from mixed_traffic.safety import DRIVER_MODELS
 
 AGENTS = ("safe-ddqn", "ddqn")  # Table IV's rows: the refined SafeRL and ConvRL
 VARIANTS: dict[str, tuple[str, dict]] = {  # name -> (learner, options)
@@ -79,11 +80,50 @@ class Plan:
     epsilon_decay_epochs: int = PAPER_EPSILON_DECAY
     variants: tuple[str, ...] = ABLATION
     driver_model: str | None = None  # the supervised variants' driver model (None: the scenario's, table-i)
+    variant_file: str | None = None  # a TOML file of more variants (read_variants)
 
     def __post_init__(self):
-        unknown = [v for v in self.variants if v not in VARIANTS]
+        known = self.catalogue
+        unknown = [v for v in self.variants if v not in known]
         if unknown:
-            raise ValueError(f"unknown variants {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
+            raise ValueError(f"unknown variants {', '.join(unknown)}; known: {', '.join(known)}")
+
+    @property
+    def catalogue(self) -> dict[str, tuple[str, dict]]:
+        """The variants this plan can train: :data:`VARIANTS` and those of its ``variant_file``."""
+        return {**VARIANTS, **(read_variants(self.variant_file) if self.variant_file else {})}
+
+
+def read_variants(path: str | os.PathLike) -> dict[str, tuple[str, dict]]:
+    """The variants of a TOML file, name -> (learner, options)::
+
+        [variants.safe-ddqn-fitted]
+        agent = "safe-ddqn"
+        supervisor = { driver_model = "profiles/fitted.toml" }   # a profile path: relative to the file
+
+    Every key but ``agent`` is a learner option. ``ValueError`` (one line) for a bad file.
+    """
+    import tomllib
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ValueError(f"variant file {str(path)!r} cannot be read: {error}") from None
+    tables = data.get("variants")
+    if set(data) - {"variants", "description"} or not isinstance(tables, dict) or not tables:
+        raise ValueError(f"variant file {str(path)!r}: expected [variants.NAME] tables (and a description)")
+    variants = {}
+    for name, table in tables.items():
+        if not isinstance(table, dict) or not isinstance(table.get("agent"), str):
+            raise ValueError(f'variant file {str(path)!r}: variants.{name} needs agent = "LEARNER"')
+        options = {key: value for key, value in table.items() if key != "agent"}
+        supervisor = options.get("supervisor")
+        model = supervisor.get("driver_model") if isinstance(supervisor, dict) else None
+        if isinstance(model, str) and model not in DRIVER_MODELS and not Path(model).is_absolute():
+            options["supervisor"] = {**supervisor, "driver_model": str((path.parent / model).resolve())}
+        variants[name] = (table["agent"], options)
+    return variants
 
     @classmethod
     def quick(cls) -> Plan:
@@ -127,7 +167,7 @@ SETTINGS_ADDED = {"config.n_step": 1}
 
 def _asked(variant: str, plan: Plan) -> tuple[str, dict]:
     """The learner and the options a variant's runs are trained with under ``plan``."""
-    agent, options = VARIANTS[variant]
+    agent, options = plan.catalogue[variant]
     if plan.driver_model is not None and agent == "safe-ddqn":
         options = {**options, "supervisor": {"driver_model": plan.driver_model, **options.get("supervisor", {})}}
     return agent, {"epsilon_decay_epochs": plan.epsilon_decay_epochs, **options}
@@ -388,7 +428,7 @@ def ablation_table(out: Path, plan: Plan) -> dict:
         "variants": {},
     }
     for variant in plan.variants:
-        agent, options = VARIANTS[variant]
+        agent, options = plan.catalogue[variant]
         per_seed = [run_figures(run_folder(out, variant, s)) for s in plan.seeds]
         deployed = [r["deployment_return"] for r in per_seed if r["deployment_return"] is not None]
         ratios = [r["deployment_collision_ratio"] for r in per_seed if r["deployment_collision_ratio"] is not None]
