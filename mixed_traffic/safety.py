@@ -64,10 +64,10 @@ from mixed_traffic.drivers.regret_driver import is_blocked, side_advantages
 from mixed_traffic.env.neighbours import lane_end_obstacles
 from mixed_traffic.env.snapshot import TrafficSnapshot
 from mixed_traffic.scenarios import Scenario
+from mixed_traffic.scenarios.model import DRIVER_MODELS
 
 CHANGING_SPEED = 0.3  # [m/s] an MV moving sideways faster than this is changing lanes
 PREDICTIONS = ("regret", "none", "constant", "oracle", "worst-case")  # how the MVs' lateral moves are predicted
-DRIVER_MODELS = ("table-i", "scenario")  # the regret parameters assumed for every MV; or a profile file's path
 SAFE_FALLBACK = action_index(KEEP, BRAKE)  # keep lane and decelerate
 _LATERAL_PART = np.array([split(a)[0] for a in range(N_ACTIONS)])  # 0 right, 1 keep, 2 left, per action
 _LONGITUDINAL_PART = np.array([split(a)[1] for a in range(N_ACTIONS)])  # 0 brake, 1 hold, 2 accelerate

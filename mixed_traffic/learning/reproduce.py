@@ -33,7 +33,7 @@ import numpy as np
 from mixed_traffic.common.fileio import atomic_write_text
 from mixed_traffic.common.jobs import run_jobs
 from mixed_traffic.learning.training import RunError, differences, read_jsonl, signals_handled_by, train, write_json
-from mixed_traffic.safety import DRIVER_MODELS
+from mixed_traffic.scenarios.model import DRIVER_MODELS
 
 AGENTS = ("safe-ddqn", "ddqn")  # Table IV's rows: the refined SafeRL and ConvRL
 VARIANTS: dict[str, tuple[str, dict]] = {  # name -> (learner, options)

@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from mixed_traffic.scenarios.parse import Template
 
 TERMINATIONS = ("collision", "off_road", "road_end")  # what may end the ego's episode
+DRIVER_MODELS = ("table-i", "scenario")  # the supervisor's regret parameters by name; or a profile file's path
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ class SafetyConfig:
     t_pred: float = 0.7  # [s] prediction horizon
     d_s: float = 18.0  # [m] same-lane gap below which a projected state is unsafe
     prediction: str = "regret"  # how MVs' lane changes are predicted: mixed_traffic.safety.PREDICTIONS
-    driver_model: str = "table-i"  # the regret parameters assumed for every MV: safety.DRIVER_MODELS or a profile path
+    driver_model: str = "table-i"  # the regret parameters assumed for every MV: DRIVER_MODELS or a profile path
 
 
 @dataclass(frozen=True)

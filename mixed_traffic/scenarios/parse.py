@@ -33,7 +33,7 @@ from mixed_traffic.scenarios.keys import (
     Key,
 )
 from mixed_traffic.scenarios.lines import key_lines, line_of
-from mixed_traffic.scenarios.model import TERMINATIONS, Problem, ScenarioError, cap, did_you_mean
+from mixed_traffic.scenarios.model import DRIVER_MODELS, TERMINATIONS, Problem, ScenarioError, cap, did_you_mean
 from mixed_traffic.scenarios.population import WEIGHT_TOLERANCE, Driver, DriverFamily, Population, with_decisions
 from mixed_traffic.scenarios.profile import (
     ProfileError,
@@ -475,8 +475,6 @@ class Checker:
     def driver_model(self, value: Any, key: Key, path: str) -> Any:
         """``table-i``, ``scenario``, or a profile file's path (relative to the scenario file's
         folder), which must load: kept as the path it resolves to."""
-        from mixed_traffic.safety import DRIVER_MODELS
-
         if value in DRIVER_MODELS:
             return value
         if not isinstance(value, str) or not looks_like_path(value):

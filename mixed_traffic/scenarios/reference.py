@@ -157,7 +157,11 @@ def _section(title: str, keys: list[Key], note: str) -> list[str]:
         lines += [note[0].upper() + note[1:] + ".", ""]
     lines += ["| key | type | default | allowed | unit | meaning |", "|---|---|---|---|---|---|"]
     for k in keys:
-        kind = k.kind + (", random" if k.random else "") + (f", schema {k.since}" if k.since > 1 else "")
+        kind = (
+            ("string" if k.kind == "driver_model" else k.kind)
+            + (", random" if k.random else "")
+            + (f", schema {k.since}" if k.since > 1 else "")
+        )
         lines.append(f"| `{k.name}` | {kind} | {_default(k)} | {_allowed(k)} | {k.unit} | {k.doc} |")
     return lines + [""]
 
