@@ -93,6 +93,11 @@ class Plan:
         """The variants this plan can train: :data:`VARIANTS` and those of its ``variant_file``."""
         return {**VARIANTS, **(read_variants(self.variant_file) if self.variant_file else {})}
 
+    @classmethod
+    def quick(cls) -> Plan:
+        """A few minutes on 2 cores: one seed, the paper's schedule shrunk to 120 epochs."""
+        return cls(epochs=120, seeds=(0,), eval_every=10, eval_episodes=1, epsilon_decay_epochs=80)
+
 
 def read_variants(path: str | os.PathLike) -> dict[str, tuple[str, dict]]:
     """The variants of a TOML file, name -> (learner, options)::
@@ -124,11 +129,6 @@ def read_variants(path: str | os.PathLike) -> dict[str, tuple[str, dict]]:
             options["supervisor"] = {**supervisor, "driver_model": str((path.parent / model).resolve())}
         variants[name] = (table["agent"], options)
     return variants
-
-    @classmethod
-    def quick(cls) -> Plan:
-        """A few minutes on 2 cores: one seed, the paper's schedule shrunk to 120 epochs."""
-        return cls(epochs=120, seeds=(0,), eval_every=10, eval_episodes=1, epsilon_decay_epochs=80)
 
 
 def _train_one(folder: str, variant: str, seed: int, plan: Plan) -> dict:
