@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from mixed_traffic.cli import CommandError
-from mixed_traffic.commands.values import COUNT, SEED
+from mixed_traffic.commands.values import COUNT, POSITIVE, SEED
 
 
 def cmd_train(args) -> int:
@@ -60,6 +60,10 @@ def supervision_options(args) -> dict:
     supervisor = {name: getattr(args, name) for name in SUPERVISOR_SWITCHES if getattr(args, name) is not None}
     if args.supervisor_prediction is not None:
         supervisor["prediction"] = args.supervisor_prediction
+    if args.driver_model is not None:
+        supervisor["driver_model"] = checked_driver_model(args.driver_model)
+    if args.fallback_deceleration is not None:
+        supervisor["fallback_deceleration"] = args.fallback_deceleration
     options = {name: getattr(args, name) for name in LEARNER_SWITCHES if getattr(args, name) is not None}
     if args.paper_faithful:
         options["paper_faithful"] = True
@@ -71,11 +75,29 @@ def supervision_options(args) -> dict:
         options["n_step"] = args.n_step
     supervised = {key: value for key, value in options.items() if key != "n_step"}
     if supervised and args.agent not in SUPERVISED:
-        flags = ("supervisor_prediction", *SUPERVISOR_SWITCHES, *LEARNER_SWITCHES)
+        flags = (
+            "supervisor_prediction",
+            "driver_model",
+            "fallback_deceleration",
+            *SUPERVISOR_SWITCHES,
+            *LEARNER_SWITCHES,
+        )
         named = [name for name in flags if getattr(args, name) is not None] + ["paper_faithful"] * args.paper_faithful
         given = ", ".join("--" + name.replace("_", "-") for name in named)
         raise CommandError(f"{given}: only for a supervised learner ({', '.join(SUPERVISED)}), not {args.agent!r}")
     return options
+
+
+def checked_driver_model(value: str) -> str:
+    """``--driver-model``: table-i, scenario, or a driver profile file that loads (one line if not)."""
+    from mixed_traffic.safety import DRIVER_MODELS, resolve_driver_model
+
+    if value not in DRIVER_MODELS:
+        try:
+            resolve_driver_model(value, None)  # a file: read now, not after the first epochs
+        except ValueError as error:
+            raise CommandError(f"--driver-model: {error}") from None
+    return value
 
 
 def os_error_line(error: OSError) -> str:
@@ -123,12 +145,24 @@ def cmd_reproduce(args) -> int:
         ("seeds", tuple(args.seeds) if args.seeds else None),
         ("variants", variants or None),
         ("scenario", args.scenario),
+        ("driver_model", checked_driver_model(args.driver_model) if args.driver_model else None),
+        ("variant_file", args.variant_file),
     )
     overrides = {k: v for k, v in given if v}
-    if overrides:
-        plan = Plan(**{**plan.__dict__, **overrides})
+    if args.variant_file and not variants:  # the file's variants, all of them
+        from mixed_traffic.learning.reproduce import read_variants
+
+        try:
+            overrides["variants"] = tuple(read_variants(args.variant_file))
+        except ValueError as error:
+            raise CommandError(str(error)) from None
+    try:
+        if overrides:
+            plan = Plan(**{**plan.__dict__, **overrides})
         if "epochs" in overrides and not args.quick:  # keep the paper's schedule in proportion: 1000 of 1500
             plan = Plan(**{**plan.__dict__, "epsilon_decay_epochs": max(1, round(plan.epochs * 2 / 3))})
+    except ValueError as error:
+        raise CommandError(str(error)) from None
     from mixed_traffic.common.jobs import RayUnavailable
     from mixed_traffic.learner import CheckpointError
     from mixed_traffic.learning.reproduce import Stopped
@@ -198,6 +232,21 @@ def register(commands) -> None:
         "prediction, regret)",
     )
     train.add_argument(
+        "--driver-model",
+        metavar="MODEL",
+        help="safe-ddqn: the regret parameters the supervisor assumes for every MV: table-i (the paper's "
+        "Table I driver), scenario (the parameters the scenario's MVs share: an oracle of parameters), or "
+        "the path of a driver profile file such as drivers fit writes (default: the scenario's [safety] "
+        "driver_model, table-i)",
+    )
+    train.add_argument(
+        "--fallback-deceleration",
+        type=POSITIVE,
+        metavar="A",
+        help="safe-ddqn: [m/s^2] how hard the supervisor's fallback (keep lane and brake) brakes, at least "
+        "the action's acceleration; 7 is the MVs' emergency braking (default: the action's, 2)",
+    )
+    train.add_argument(
         "--paper-faithful",
         action="store_true",
         help="safe-ddqn: every departure from the paper off unless switched on below",
@@ -236,14 +285,25 @@ def register(commands) -> None:
     reproduce.add_argument(
         "--variants",
         nargs="+",
-        choices=(*VARIANT_GROUPS, *VARIANTS),
         metavar="VARIANT",
         help="what to train: variants by name, or groups (ablation: SafeRL with each prediction, paper-faithful "
         "SafeRL and ConvRL, the default; departures: SafeRL with one departure off each; additions: the "
         "paper-faithful SafeRL, alone and with one departure on each; table4: SafeRL and "
-        f"ConvRL). Variants: {', '.join(VARIANTS)}",
+        f"ConvRL). Variants: {', '.join(VARIANTS)}, and those of --variant-file",
     )
     reproduce.add_argument("--scenario", help="built-in name or .toml path (default: paper-two-lane)")
+    reproduce.add_argument(
+        "--variant-file",
+        metavar="TOML",
+        help="more variants, as [variants.NAME] tables of a learner and its options (see read_variants); "
+        "name them in --variants",
+    )
+    reproduce.add_argument(
+        "--driver-model",
+        metavar="MODEL",
+        help="the supervised variants' driver model: table-i, scenario (an oracle of parameters; the stored "
+        "ablations were made so) or a driver profile file (default: the scenario's, table-i)",
+    )
     reproduce.add_argument("--workers", type=COUNT, help="parallel training processes (default: the CPU count)")
     reproduce.add_argument(
         "--ray",
