@@ -182,8 +182,8 @@ V1_SCENARIOS = [
 # speeds, drivers from a population, noisy decisions; ranked by the failure ratio. Its
 # training track is v1's, the very same experiment, so training results serve both.
 # v3: v2's seven families (scenarios/v3/), the MVs with the guard's lane-change discipline
-# (docs/drivers.md#lane-change-discipline); v2 is frozen as it was published. Ranked by the
-# failure ratio, with v1's training track, as v2.
+# and its merging parts (docs/drivers.md#lane-change-discipline); v2 is frozen as it was
+# published. Ranked by the failure ratio, with v1's training track, as v2.
 V2_SCENARIOS = list(V1_SCENARIOS)  # its own list: v1 stays as it is
 V3_SCENARIOS = list(V2_SCENARIOS)  # and v2 as it is
 SUITES = {
@@ -191,17 +191,11 @@ SUITES = {
     "v2": _suite(
         "v2", V2_SCENARIOS, folder="v2", training=TrainingTrack(file="v1/paper-two-lane.toml"), ranking="failure"
     ),
-    # v3, a draft until its MVs meet every realism target (docs/drivers.md): its files may change
     "v3": _suite(
-        "v3",
-        V3_SCENARIOS,
-        folder="v3",
-        training=TrainingTrack(file="v1/paper-two-lane.toml"),
-        ranking="failure",
-        draft=True,
+        "v3", V3_SCENARIOS, folder="v3", training=TrainingTrack(file="v1/paper-two-lane.toml"), ranking="failure"
     ),
 }
-CURRENT = "v2"  # the suite new evaluations use and the board shows first
+CURRENT = "v3"  # the suite new evaluations use and the board shows first
 
 
 def get_suite(version: str) -> Suite:

@@ -74,8 +74,8 @@ blocked again in its new lane while the one it left looks better:
   criterion asks this of the new follower (Kesting, Treiber & Helbing 2007), through the
   follower's IDM; in the kinematic form here it vetoes only the gaps no follower could
   brake for and leaves the regret model its gap acceptance: an aggressive driver's 8 m
-  ahead of a car closing at 7 m/s (the paper, Sec. III) passes (3.5 m/s^2), where IDM's
-  form would refuse anything within about 26 m. A driver blocked by a lane's end sees a
+  ahead of a car closing at 7 m/s passes (3.5 m/s^2), where IDM's
+  form would refuse anything within about 30 m. A driver blocked by a lane's end sees a
   standing leader, whose ``du_nc`` is unbounded (``v_s = 0``), so without this check the
   regret model merges into any gap at all, 1 m ahead of a car alongside included.
 - ``cut_ins``: a vehicle ahead in a side lane that is moving over into the driver's lane

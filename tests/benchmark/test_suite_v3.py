@@ -25,14 +25,18 @@ def test_v3_differs_from_v2_only_in_the_guard():
         assert new.with_overrides(guard=old.guard) == old, name
 
 
-def test_the_board_takes_no_results_of_a_draft_suite(tmp_path):
+def test_the_board_takes_no_results_of_a_draft_suite(tmp_path, monkeypatch):
+    import dataclasses
     import json
+
+    from mixed_traffic.benchmark import suite as suites
 
     from mixed_traffic.benchmark import evaluate, load_submission
     from mixed_traffic.benchmark.leaderboard import load_board
     from mixed_traffic.benchmark.results import dumps, write_results
 
-    assert get_suite("v3").draft and not get_suite("v2").draft
+    assert not get_suite("v3").draft and not get_suite("v2").draft
+    monkeypatch.setitem(suites.SUITES, "v3", dataclasses.replace(suites.SUITES["v3"], draft=True))
     folder = tmp_path / "submissions" / "cruise"
     folder.mkdir(parents=True)
     (folder / "submission.toml").write_text('name = "cruise"\n[agent]\nlearner = "cruise"\n')
