@@ -6,7 +6,7 @@ It records the observations and snapshots of ``--episodes`` episodes of ``--scen
 played by ``--learner`` in this process, then asks for the action of every recorded
 decision twice, in alternation (``--repeats`` rounds, medians reported): from the learner
 in this process, and from the same learner in a :class:`~mixed_traffic.benchmark.sandbox.PolicyProcess`
-(bubblewrap, or ``--unsandboxed``) through :class:`~mixed_traffic.benchmark.sandbox.RemotePolicy`.
+(bubblewrap, or ``--unsandboxed``), one act request per decision.
 The difference per decision is the protocol's overhead: encoding, two pipe transfers,
 decoding, the snapshot rebuilt. It also times the policy process's start (bubblewrap,
 Python, the harness's imports) and checks that both gave the same actions.
@@ -23,7 +23,9 @@ import time
 from pathlib import Path
 
 import mixed_traffic
-from mixed_traffic.benchmark.sandbox import Limits, PolicyProcess, RemotePolicy, stage_submission
+from mixed_traffic.benchmark import protocol
+from mixed_traffic.benchmark.lockstep import episode_request, task_request
+from mixed_traffic.benchmark.sandbox import Limits, PolicyProcess, stage_submission
 from mixed_traffic.benchmark.submission import load_submission
 from mixed_traffic.learner import make_learner
 
@@ -78,12 +80,12 @@ def main() -> None:
                 seconds = 0.0
                 for seed, decisions in enumerate(runs):
                     process.start_episode()
-                    policy = RemotePolicy(process)
-                    policy.start_task(submission, args.scenario, seed)
-                    policy.begin(decisions[0][1].road, None)
+                    process.request(task_request(submission, 0, args.scenario, seed), "ok")
+                    process.request(episode_request(0, decisions[0][1].road, None), "ok")
                     t = time.perf_counter()
                     for observation, snapshot, action in decisions:
-                        same &= policy.act(observation, snapshot) == action
+                        request = protocol.encode_act(observation, snapshot, False, None)
+                        same &= process.request(request, "action") == action
                     seconds += time.perf_counter() - t
                 remote_times.append(seconds / n)
         finally:

@@ -12,7 +12,7 @@ harshly (``harsh_brakes``), and the ``score`` itself.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from typing import Any
 
 import numpy as np
@@ -86,10 +86,34 @@ def evaluate_episode(
 
     Greedy by default; with ``explore`` (the training track) the learner also observes
     and updates after every decision, as in :func:`mixed_traffic.learning.training.play_episode`.
-    ``learner`` is anything with a learner's ``act``, ``observe`` and ``update`` (the
-    benchmark passes :class:`~mixed_traffic.benchmark.sandbox.RemotePolicy`); ``begin`` is
+    ``learner`` is anything with a learner's ``act``, ``observe`` and ``update``; ``begin`` is
     called with the first snapshot, after the env's reset.
     """
+
+    def learn(transition: Transition) -> None:
+        learner.observe(transition)
+        learner.update()
+
+    steps = episode_steps(env, seed, explore, begin, learn)
+    try:
+        observation, snapshot = next(steps)
+        while True:
+            observation, snapshot = steps.send(learner.act(observation, snapshot, explore=explore))
+    except StopIteration as done:
+        return done.value
+
+
+def episode_steps(
+    env,
+    seed: int,
+    explore: bool = False,
+    begin: Callable[[Any], None] = lambda snapshot: None,
+    learn: Callable[[Transition], None] = lambda transition: None,
+) -> Generator[tuple[Any, Any], Any, dict[str, Any]]:
+    """:func:`evaluate_episode` as a generator, for a caller that gathers the decisions of several
+    episodes before it has their actions (lockstep evaluation): it yields ``(observation,
+    snapshot)`` for every decision, is sent the action, and returns the episode's record.
+    With ``explore``, ``learn`` takes each transition after its step."""
     observation, info = env.reset(seed=seed)
     first = env.snapshot()
     begin(first)
@@ -106,11 +130,10 @@ def evaluate_episode(
     caused: set[tuple[str, str]] = set()
     terminated = truncated = False
     while not (terminated or truncated):
-        action = checked_action(learner.act(observation, env.snapshot(), explore=explore))
+        action = checked_action((yield observation, env.snapshot()))
         next_observation, reward, terminated, truncated, info = env.step(action)
         if explore:
-            learner.observe(Transition(observation, action, reward, next_observation, terminated))
-            learner.update()
+            learn(Transition(observation, action, reward, next_observation, terminated))
         observation = next_observation
         snapshot = env.snapshot()
         for pair in map(tuple, info["mv_collisions"]):

@@ -46,13 +46,20 @@ def _one_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {text[0][:300]}" if text else type(error).__name__
 
 
-class Host:
-    def __init__(self, read_fd: int, write_fd: int, submission_folder: str):
-        self.read_fd, self.write_fd, self.folder = read_fd, write_fd, submission_folder
+class Slot:
+    """One lockstep slot's learner, its submission's agent and the road of its episode."""
+
+    def __init__(self):
         self.learner = None
         self.agent: dict = {}
         self.road = None
         self.last = None  # (observation, action) of the decision before, while training
+
+
+class Host:
+    def __init__(self, read_fd: int, write_fd: int, submission_folder: str):
+        self.read_fd, self.write_fd, self.folder = read_fd, write_fd, submission_folder
+        self.slots: dict[int, Slot] = {}
 
     def serve(self) -> None:
         from mixed_traffic.benchmark import protocol
@@ -64,11 +71,15 @@ class Host:
             if kind == b"Q" or not body:
                 return
             try:
-                if kind == b"A":
-                    answer = protocol.reply("action", self._act(body))
+                if kind == b"B":
+                    answer = self._batch(body)
+                elif kind == b"A":
+                    answer = protocol.reply("action", self._act([(0, memoryview(body))])[0])
                 else:
                     {b"T": self._task, b"E": self._episode, b"F": self._finish}[bytes(kind)](memoryview(body)[1:])
                     answer = protocol.reply("ok")
+            except _SlotFailure as failure:
+                answer = protocol.reply("error", _one_line(failure.__cause__))
             except BaseException as error:  # noqa: BLE001  (submitted code may raise anything)
                 answer = protocol.reply("error", _one_line(error))
             os.write(self.write_fd, answer)
@@ -91,63 +102,114 @@ class Host:
         from mixed_traffic.scenarios import load_scenario
 
         task = json.loads(bytes(body))
-        self.agent = task["agent"]
+        slot = self.slots[task.get("slot", 0)] = Slot()  # a task's learner is new, whatever the slot held
+        slot.agent = agent = task["agent"]
         scenario = load_scenario(task["scenario"])
-        options = self.agent.get("options", {})
-        if self.agent.get("learner"):
-            self.learner = make_learner(self.agent["learner"], scenario, seed=task["seed"], **options)
+        options = agent.get("options", {})
+        if agent.get("learner"):
+            slot.learner = make_learner(agent["learner"], scenario, seed=task["seed"], **options)
             return
         if self.folder not in sys.path:
             sys.path.insert(0, self.folder)
-        module_name, class_name = self.agent["entry_point"].split(":")
+        module_name, class_name = agent["entry_point"].split(":")
         cls = getattr(importlib.import_module(module_name), class_name)
         if not (isinstance(cls, type) and issubclass(cls, Learner)):
-            raise TypeError(f"entry point {self.agent['entry_point']} is not a mixed_traffic.learner.Learner subclass")
-        self.learner = cls(scenario, seed=task["seed"], **options)
+            raise TypeError(f"entry point {agent['entry_point']} is not a mixed_traffic.learner.Learner subclass")
+        slot.learner = cls(scenario, seed=task["seed"], **options)
 
     def _episode(self, body) -> None:
         from mixed_traffic.world.road import LaneEnd, Road
 
         episode = json.loads(bytes(body))
+        slot = self.slots[episode.get("slot", 0)]
         length, lanes, width, shoulder, ends = episode["road"]
-        self.road = Road(length, lanes, width, shoulder, tuple(LaneEnd(lane, x) for lane, x in ends))
-        self.last = None
-        checkpoint = self.agent.get("checkpoint")
+        slot.road = Road(length, lanes, width, shoulder, tuple(LaneEnd(lane, x) for lane, x in ends))
+        slot.last = None
+        checkpoint = slot.agent.get("checkpoint")
         if episode["epoch"] is not None:
-            self.learner.begin_epoch(episode["epoch"])
+            slot.learner.begin_epoch(episode["epoch"])
         elif isinstance(checkpoint, list):  # several, played in turn: the harness says which
-            self.learner.load(os.path.join(self.folder, checkpoint[episode["checkpoint"]]))
+            slot.learner.load(os.path.join(self.folder, checkpoint[episode["checkpoint"]]))
         elif checkpoint:
-            self.learner.load(os.path.join(self.folder, checkpoint))
+            slot.learner.load(os.path.join(self.folder, checkpoint))
 
-    def _act(self, body) -> int:
+    def _batch(self, body) -> bytes:
+        from mixed_traffic.benchmark import protocol
+
+        requests = protocol.decode_batch(body)
+        try:
+            return protocol.reply("actions", self._act(requests))
+        except _SlotFailure as failure:
+            return protocol.reply("failed", [failure.slot, _one_line(failure.__cause__)])
+
+    def _act(self, requests) -> list[int]:
+        """The actions of ``[(slot, act request)]``: each slot's learner takes in its last transition
+        (training), then acts; through its class's ``act_batch`` where it has one."""
         from mixed_traffic.benchmark.episode import checked_action
         from mixed_traffic.benchmark.protocol import decode_act
         from mixed_traffic.env.observe import EGO_OBS_SIZE, MV_OBS_SIZE
         from mixed_traffic.env.snapshot import TrafficSnapshot
 
-        observation, (names, arrays, mv_observations, time), explore, transition = decode_act(
-            body, EGO_OBS_SIZE, MV_OBS_SIZE
-        )
-        if transition is not None:
-            self._learn(*transition, observation)
-        snapshot = TrafficSnapshot(names, self.road, *arrays, mv_observations, time)
-        action = checked_action(self.learner.act(observation, snapshot, explore=explore))
-        self.last = (observation, action)
-        return action
+        slots, observations, snapshots, explores = [], [], [], []
+        for index, body in requests:
+            try:
+                slot = self.slots[index]
+                observation, (names, arrays, mv_observations, time), explore, transition = decode_act(
+                    body, EGO_OBS_SIZE, MV_OBS_SIZE
+                )
+                if transition is not None:
+                    self._learn(slot, *transition, observation)
+            except BaseException as error:  # noqa: BLE001
+                raise _SlotFailure(index) from error
+            slots.append(slot)
+            explores.append(explore)
+            observations.append(observation)
+            snapshots.append(TrafficSnapshot(names, slot.road, *arrays, mv_observations, time))
+        learners = [slot.learner for slot in slots]
+        batched = getattr(type(learners[0]), "act_batch", None)
+        if batched is not None:
+            try:
+                actions = list(batched(learners, observations, snapshots, explore=explores[0]))
+                if len(actions) != len(learners):
+                    raise ValueError(f"act_batch() returned {len(actions)} actions for {len(learners)} episodes")
+                actions = [checked_action(action) for action in actions]
+            except BaseException as error:  # noqa: BLE001
+                raise _SlotFailure(requests[0][0]) from error
+        else:
+            actions = []
+            for (index, _), learner, observation, snapshot, explore in zip(
+                requests, learners, observations, snapshots, explores, strict=True
+            ):
+                try:
+                    actions.append(checked_action(learner.act(observation, snapshot, explore=explore)))
+                except BaseException as error:  # noqa: BLE001
+                    raise _SlotFailure(index) from error
+        for slot, observation, action in zip(slots, observations, actions, strict=True):
+            slot.last = (observation, action)
+        return actions
 
     def _finish(self, body) -> None:
         from mixed_traffic.benchmark.protocol import decode_finish
         from mixed_traffic.env.observe import EGO_OBS_SIZE
 
-        self._learn(*decode_finish(body, EGO_OBS_SIZE))
+        index, transition = decode_finish(body, EGO_OBS_SIZE)
+        self._learn(self.slots[index], *transition)
 
-    def _learn(self, reward: float, terminated: bool, observation) -> None:
+    @staticmethod
+    def _learn(slot: Slot, reward: float, terminated: bool, observation) -> None:
         from mixed_traffic.learner import Transition
 
-        previous, action = self.last
-        self.learner.observe(Transition(previous, action, reward, observation, terminated))
-        self.learner.update()
+        previous, action = slot.last
+        slot.learner.observe(Transition(previous, action, reward, observation, terminated))
+        slot.learner.update()
+
+
+class _SlotFailure(Exception):
+    """The submission failed in slot ``slot``: its error is the cause."""
+
+    def __init__(self, slot: int):
+        super().__init__(slot)
+        self.slot = slot
 
 
 def main() -> None:

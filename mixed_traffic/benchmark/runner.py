@@ -19,6 +19,7 @@ from pathlib import Path
 
 import mixed_traffic
 from mixed_traffic.benchmark.journal import Journal
+from mixed_traffic.benchmark.lockstep import DEFAULT_LOCKSTEP
 from mixed_traffic.benchmark.sandbox import Limits, SandboxPool, Task
 from mixed_traffic.benchmark.scoring import CURRENT_FORMAT, FORMATS, score_overall, score_per_checkpoint, score_scenario
 from mixed_traffic.benchmark.seeds import SeedKey
@@ -44,16 +45,17 @@ class Executor:
         ray_address: str | bool | None,
         sandboxed: bool,
         journal: Journal | None = None,
+        lockstep: int = DEFAULT_LOCKSTEP,
     ):
         self.submission, self.workers, self.limits, self.ray_address = submission, workers, limits, ray_address
-        self.sandboxed = sandboxed
+        self.sandboxed, self.lockstep = sandboxed, lockstep
         self.journal = journal
         self.pool = None
         self.cpu_seconds = 0.0  # [s] the local workers' CPU time on tasks
 
     def __enter__(self) -> Executor:
         if self.ray_address is None:
-            self.pool = SandboxPool(self.submission, self.workers, self.limits, self.sandboxed)
+            self.pool = SandboxPool(self.submission, self.workers, self.limits, self.sandboxed, self.lockstep)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -127,6 +129,7 @@ def evaluate(
     seed_key: SeedKey | None = None,
     format: int = RESULTS_FORMAT,
     journal: Journal | None = None,
+    lockstep: int = DEFAULT_LOCKSTEP,
 ) -> tuple[dict, dict]:
     """``(results, timing)``. ``scenarios`` / ``episodes`` narrow the run (results say so).
 
@@ -135,7 +138,9 @@ def evaluate(
     development seeds. ``format`` 1 writes results as they were before the driving score (what
     ``leaderboard verify`` re-runs stored format-1 results with); it has no held-out seeds.
     ``journal``: records are added to it as they arrive, and tasks it holds whole are not
-    played again (:mod:`~mixed_traffic.benchmark.journal`).
+    played again (:mod:`~mixed_traffic.benchmark.journal`). ``lockstep``: the tasks each local
+    worker plays side by side (:mod:`~mixed_traffic.benchmark.lockstep`; 1: one at a time);
+    the results are the same bytes for any value. On Ray each task plays alone.
 
     ``ray_address``: None runs locally; True or "" starts or joins a local Ray; a string joins
     that cluster. Raises :class:`SubmissionError` when the submission fails, and
@@ -153,7 +158,7 @@ def evaluate(
         limits = replace(limits, planned_episodes=_planned_episodes(suite, track, scenarios, episodes))
     started = time.perf_counter()
     commit = git_commit()  # of the code that runs: read before a long run, not after it
-    with Executor(submission, workers, limits, ray_address, sandboxed, journal) as executor:
+    with Executor(submission, workers, limits, ray_address, sandboxed, journal, lockstep) as executor:
         plan = _Plan(suite, seed_key, format)
         if track == "deployment":
             body = _deployment(executor, plan, scenarios, episodes, progress)
@@ -180,6 +185,7 @@ def evaluate(
         "submission": submission.name,
         "wall_seconds": round(time.perf_counter() - started, 3),
         "workers": workers,
+        "lockstep": lockstep,
         "worker_cpu_seconds": round(executor.cpu_seconds, 3),
         "ray": ray_address is not None,
         "sandboxed": sandboxed,

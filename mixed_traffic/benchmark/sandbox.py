@@ -85,7 +85,12 @@ class SandboxUnavailable(RuntimeError):
 
 
 class PolicyError(RuntimeError):
-    """The policy process failed: its own error, a bad message, a death or a deadline."""
+    """The policy process failed: its own error, a bad message, a death or a deadline; ``slot``:
+    the lockstep slot it is known to concern, else None."""
+
+    def __init__(self, message: str, slot: int | None = None):
+        super().__init__(message)
+        self.slot = slot
 
 
 @dataclass(frozen=True)
@@ -487,6 +492,7 @@ class PolicyProcess:
         host += ["--file-mb", str(limits.file_mb)]
         self._scratch, self._closed, self.pid = None, False, None
         self._cpu_start, self._cpu_checked = 0.0, time.monotonic()
+        self.check: Callable[[], None] = self._check_cpu  # about once a second while it runs
         passed = [to_host, from_host, info_write]  # the child's ends, closed here once it has them
         if sandboxed:
             if os.geteuid() == 0:
@@ -556,7 +562,6 @@ class PolicyProcess:
     def _check_cpu(self) -> None:
         """Kill it once it has spent more than its CPU time this episode, or once the kernel has killed
         any process of its tree for the memory limit (checked about once a second)."""
-        self._cpu_checked = time.monotonic()
         if self.cgroup is not None and self.cgroup.out_of_memory():
             raise PolicyError(
                 f"its policy process exceeded the memory limit ({self.limits.memory_mb} MiB for all its processes)"
@@ -574,8 +579,8 @@ class PolicyProcess:
             return counted
         return 0.0 if self.pid is None else tree_cpu_seconds(self.pid)
 
-    def request(self, message: bytes | None, expected: str):
-        """Send ``message`` (a frame), return the value of the reply ``{expected: value}``."""
+    def request(self, message: bytes | None, expected: str, count: int = 1):
+        """Send ``message`` (a frame), return the value of the reply ``{expected: value}`` (``count`` actions)."""
         if message is not None:
             if len(message) > protocol.MAX_REQUEST:
                 raise PolicyError(f"a request of {len(message)} bytes is too large for the protocol")
@@ -587,12 +592,12 @@ class PolicyProcess:
                 raise PolicyError(self._death() if self.process.poll() is not None else "it stopped reading requests")
         body = self._reply()
         try:
-            value = protocol.parse_reply(body, expected)
+            value = protocol.parse_reply(body, expected, count)
         except protocol.ProtocolError as error:
             raise PolicyError(str(error)) from None
         if isinstance(value, protocol.PolicyFailure):
             line = "".join(c if c.isprintable() else "?" for c in value.strip()[:400])  # no terminal escapes
-            raise PolicyError(line or "it reported an empty error")
+            raise PolicyError(line or "it reported an empty error", value.slot)
         return value
 
     def _reply(self) -> bytes:
@@ -605,13 +610,15 @@ class PolicyProcess:
                     body = bytes(self._buffer[4 : 4 + size])
                     del self._buffer[: 4 + size]
                     if time.monotonic() - self._cpu_checked > 1.0:
-                        self._check_cpu()
+                        self._cpu_checked = time.monotonic()
+                        self.check()
                     return body
             left = self.deadline - time.monotonic()
             if left <= 0:
                 raise PolicyError(f"it stopped responding (no reply within {self.window:g} s)")
             if not select.select([self._from_host], [], [], min(left, 1.0))[0]:
-                self._check_cpu()
+                self._cpu_checked = time.monotonic()
+                self.check()
                 continue
             chunk = os.read(self._from_host, 65536)
             if not chunk:
@@ -666,92 +673,6 @@ class PolicyProcess:
             shutil.rmtree(self._scratch, ignore_errors=True)
 
 
-class RemotePolicy:
-    """What :func:`~mixed_traffic.benchmark.episode.evaluate_episode` drives: a learner's calls, sent as requests.
-
-    ``observe`` keeps the transition, and the next ``act`` (or ``finish``) request carries
-    its reward and termination: one round trip per decision.
-    """
-
-    def __init__(self, process: PolicyProcess):
-        self.process = process
-        self.pending: Any = None
-
-    def start_task(self, submission: Submission, scenario: str, seed: int) -> None:
-        agent: dict[str, Any] = {"learner": submission.learner, "entry_point": submission.entry_point}
-        checkpoint = list(submission.checkpoints) if len(submission.checkpoints) > 1 else submission.checkpoint
-        agent.update(checkpoint=checkpoint, options=submission.options)
-        try:
-            message = protocol.json_request(b"T", {"agent": agent, "scenario": scenario, "seed": seed})
-        except (TypeError, ValueError):
-            raise PolicyError(
-                "[agent] options must be plain values (strings, numbers, booleans, arrays, tables)"
-            ) from None
-        self.process.request(message, "ok")
-
-    def begin(self, road, epoch: int | None, checkpoint: int | None = None) -> None:
-        """A new episode on ``road``: epoch ``epoch`` of the training track, or (None) a greedy
-        one, played by the submission's checkpoint number ``checkpoint`` where it has several."""
-        ends = [[end.lane, end.x] for end in road.lane_ends]
-        data = {"road": [road.length, road.n_lanes, road.lane_width, road.shoulder, ends], "epoch": epoch}
-        if checkpoint is not None:
-            data["checkpoint"] = checkpoint
-        self.pending = None
-        self.process.request(protocol.json_request(b"E", data), "ok")
-
-    def act(self, observation, snapshot, explore: bool = False) -> int:
-        transition = None
-        if self.pending is not None:
-            transition, self.pending = (self.pending.reward, self.pending.terminated), None
-        return self.process.request(protocol.encode_act(observation, snapshot, explore, transition), "action")
-
-    def observe(self, transition) -> None:
-        self.pending = transition
-
-    def update(self) -> dict:
-        return {}
-
-    def finish(self) -> None:
-        """The episode's last transition, while training."""
-        if self.pending is not None:
-            last, self.pending = self.pending, None
-            self.process.request(protocol.encode_finish(last.reward, last.terminated, last.next_observation), "ok")
-
-
-def run_task(submission: Submission, task: Task, process: PolicyProcess):
-    """Yield the task's episode records: the env here, the policy in ``process``.
-
-    Deployment: one learner per task, seeded with ``task.learner_seed`` (format 1: the task's
-    first seed), its checkpoint reloaded before every episode (of several, the one
-    :func:`checkpoint_index` gives the episode's index, format 1 its seed). Training: one
-    learner over all the task's epochs.
-    """
-    import mixed_traffic
-    from mixed_traffic.benchmark.episode import evaluate_episode
-
-    env = mixed_traffic.ego_env(task.scenario)
-    policy = RemotePolicy(process)
-    training = task.training_seed is not None
-    count = len(submission.checkpoints)
-    process.start_episode()  # the first episode's clock runs from the learner's construction
-    learner_seed = task.seeds[0] if task.learner_seed is None else task.learner_seed
-    policy.start_task(submission, task.scenario, task.training_seed if training else learner_seed)
-    for epoch, seed in enumerate(task.seeds):
-        if epoch:
-            process.start_episode()
-        picks = seed if task.first_episode is None else task.first_episode + epoch
-        checkpoint = None if training or count < 2 else checkpoint_index(picks, count)
-
-        def begin(snapshot, epoch=epoch, checkpoint=checkpoint):
-            policy.begin(snapshot.road, epoch if training else None, checkpoint)
-
-        record = evaluate_episode(env, policy, seed, explore=training, begin=begin)
-        if training:
-            policy.finish()
-            record = {"epoch": epoch, **record}
-        yield record
-
-
 def tree_cpu_seconds(root: int) -> float:
     """[s] CPU time of process ``root`` and of all its descendants, living or not yet reaped, with
     what those that were reaped had used (``/proc/PID/stat``: utime, stime, cutime, cstime). In the
@@ -778,16 +699,13 @@ def tree_cpu_seconds(root: int) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
-def _cpu_seconds() -> float:
-    used = resource.getrusage(resource.RUSAGE_SELF)
-    return used.ru_utime + used.ru_stime
-
-
 def _terminated(signum, frame) -> None:
     raise SystemExit(1)  # so that the policy process is closed on the way out
 
 
-def _worker_main(conn, submission: Submission, limits: Limits, staged: str, sandboxed: bool) -> None:
+def _worker_main(conn, submission: Submission, limits: Limits, staged: str, sandboxed: bool, lockstep: int) -> None:
+    from mixed_traffic.benchmark.lockstep import TaskFailed, play
+
     signal.signal(signal.SIGTERM, _terminated)
     try:
         process = PolicyProcess(staged, limits, sandboxed)
@@ -796,31 +714,21 @@ def _worker_main(conn, submission: Submission, limits: Limits, staged: str, sand
         return
     try:
         conn.send(("ready", None, None))
-        while True:
-            message = conn.recv()
-            if message is None:
-                return
-            task_id, task = message
-            started = _cpu_seconds() + process.cpu_seconds()
-            try:
-                for record in run_task(submission, task, process):
-                    conn.send(("record", task_id, record))
-            except PolicyError as error:
-                conn.send(("error", task_id, str(error)))
-                return
-            conn.send(("done", task_id, _cpu_seconds() + process.cpu_seconds() - started))
+        play(conn, submission, limits, process, lockstep)
+    except TaskFailed as failure:
+        conn.send(("error", failure.task_id, failure.message))
     finally:
         process.close()
 
 
 class _Worker:
-    def __init__(self, context, submission: Submission, limits: Limits, staged: str, sandboxed: bool):
+    def __init__(self, context, submission: Submission, limits: Limits, staged: str, sandboxed: bool, lockstep: int):
         self.conn, child = context.Pipe()
-        args = (child, submission, limits, staged, sandboxed)
+        args = (child, submission, limits, staged, sandboxed, lockstep)
         self.process = context.Process(target=_worker_main, args=args, daemon=True)
         self.process.start()
         child.close()
-        self.task_id: int | None = None
+        self.task_ids: set[int] = set()  # the tasks it plays, one a slot
         self.ready = False
         self.deadline = time.monotonic() + limits.startup_seconds + GRACE_SECONDS
 
@@ -846,18 +754,30 @@ def _context():
 
 
 class SandboxPool:
-    """``workers`` trusted workers, each with its policy process, for one submission; a context manager."""
+    """``workers`` trusted workers, each with its policy process, for one submission; a context manager.
 
-    def __init__(self, submission: Submission, workers: int = 1, limits: Limits = Limits(), sandboxed: bool = True):
+    Each worker plays up to ``lockstep`` tasks side by side (:mod:`~mixed_traffic.benchmark.lockstep`)
+    and keeps its policy process from one task to the next."""
+
+    def __init__(
+        self,
+        submission: Submission,
+        workers: int = 1,
+        limits: Limits = Limits(),
+        sandboxed: bool = True,
+        lockstep: int = 1,
+    ):
+        if not 1 <= lockstep <= protocol.MAX_SLOTS:
+            raise ValueError(f"lockstep must be 1 to {protocol.MAX_SLOTS}, got {lockstep}")
         if sandboxed and sandbox_problem():
             raise SandboxUnavailable(
                 f"cannot sandbox the submission's policy: {sandbox_problem()}; "
                 "or pass --unsandboxed to run without a sandbox (its results say so)"
             )
-        self.submission, self.limits = submission, limits
+        self.submission, self.limits, self.lockstep = submission, limits, lockstep
         self.context = _context()
         self.staged = stage_submission(submission)
-        args = (self.context, submission, limits, self.staged, sandboxed)
+        args = (self.context, submission, limits, self.staged, sandboxed, lockstep)
         self.workers = [_Worker(*args) for _ in range(max(1, workers))]
         self.cpu_seconds = 0.0  # [s] CPU time the workers and their policies spent on tasks
         self.budget_end = math.inf  # the run's total wall clock ends here, counted from the first ready worker
@@ -889,11 +809,12 @@ class SandboxPool:
         running = 0
         try:
             while queue or running:
-                for worker in self.workers:
-                    if worker.ready and worker.task_id is None and queue:
-                        worker.task_id = queue.pop()
-                        worker.conn.send((worker.task_id, tasks[worker.task_id]))
-                        worker.deadline = time.monotonic() + self.limits.episode_seconds + GRACE_SECONDS
+                while queue and (free := [w for w in self.workers if w.ready and len(w.task_ids) < self.lockstep]):
+                    for worker in free[: len(queue)]:  # one each in turn: the tasks spread over the workers
+                        task_id = queue.pop()
+                        worker.task_ids.add(task_id)
+                        worker.conn.send((task_id, tasks[task_id]))
+                        worker.deadline = time.monotonic() + self._patience
                         running += 1
                 running -= self._collect(tasks, results, on_record)
         except SubmissionError:
@@ -901,13 +822,18 @@ class SandboxPool:
             raise
         return results
 
+    @property
+    def _patience(self) -> float:
+        """[s] how long a busy worker may go without a word: each of its slots' episodes its limit."""
+        return self.lockstep * self.limits.episode_seconds + GRACE_SECONDS
+
     def _collect(self, tasks, results, on_record) -> int:
         """Handle what the workers sent; return how many tasks finished."""
         finished = 0
         timeout = max(0.0, min(self.budget_end, *(w.deadline for w in self.workers)) - time.monotonic())
         ready = wait([w.conn for w in self.workers], timeout=min(timeout, 60.0))
         if time.monotonic() > self.budget_end:
-            busy = next((w for w in self.workers if w.task_id is not None), self.workers[0])
+            busy = next((w for w in self.workers if w.task_ids), self.workers[0])
             limits = self.limits
             self._fail(
                 busy,
@@ -930,19 +856,22 @@ class SandboxPool:
                     self.budget_end = time.monotonic() + self.limits.total_seconds
             elif kind == "record":
                 results[task_id].append(payload)
-                worker.deadline = time.monotonic() + self.limits.episode_seconds + GRACE_SECONDS
+                worker.deadline = time.monotonic() + self._patience
                 on_record(payload)
             elif kind == "done":
-                worker.task_id, worker.deadline = None, math.inf
+                worker.task_ids.discard(task_id)
+                worker.deadline = time.monotonic() + self._patience if worker.task_ids else math.inf
                 self.cpu_seconds += payload
                 finished += 1
             else:
-                self._fail(worker, tasks, payload)
+                self._fail(worker, tasks, payload, task_id)
         return finished
 
-    def _fail(self, worker: _Worker, tasks, reason: str):
+    def _fail(self, worker: _Worker, tasks, reason: str, task_id: int | None = None):
         where = ""
-        if worker.task_id is not None:
-            task = tasks[worker.task_id]
+        if task_id is None and worker.task_ids:
+            task_id = min(worker.task_ids)
+        if task_id is not None:
+            task = tasks[task_id]
             where = f" on {task.scenario} ({task.where()})"
         raise SubmissionError(f"submission {self.submission.name} failed{where}: {reason}")
