@@ -8,11 +8,11 @@ Harness to policy (the first byte names the request):
 
 | request | body | the policy replies |
 |---|---|---|
-| ``T`` task | JSON: the slot, the agent (learner or entry point, checkpoint(s), options), scenario, seed | ``{"ok": null}`` |
-| ``E`` episode | JSON: the slot, the road, the training epoch or null, the checkpoint's index (several) | ``{"ok": null}`` |
+| ``T`` task | JSON: slot, agent (learner or entry point, checkpoint(s), options), scenario, seed | ``{"ok": null}`` |
+| ``E`` episode | JSON: slot, road, the training epoch or null, the checkpoint's index (several) | ``{"ok": null}`` |
 | ``A`` act | binary, :func:`encode_act` (slot 0) | ``{"action": N}`` |
 | ``B`` batch | binary, :func:`encode_batch`: one act request per slot | ``{"actions": [N, ...]}`` |
-| ``F`` finish | binary: the slot, the episode's last reward, termination and observation (training only) | ``{"ok": null}`` |
+| ``F`` finish | binary: slot, the episode's last reward, termination, observation (training) | ``{"ok": null}`` |
 | ``Q`` quit | nothing | nothing |
 
 A policy process holds one learner per **slot** (lockstep evaluation: a worker plays several

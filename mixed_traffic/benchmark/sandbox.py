@@ -42,7 +42,6 @@ import json
 import math
 import multiprocessing
 import os
-import resource
 import select
 import shutil
 import signal
@@ -65,7 +64,6 @@ from mixed_traffic.benchmark.submission import (
     HASH_SKIPPED,
     Submission,
     SubmissionError,
-    checkpoint_index,
     files_sha256,
 )
 
