@@ -8,7 +8,7 @@ from pathlib import Path
 
 import mixed_traffic
 from mixed_traffic.cli import CommandError
-from mixed_traffic.commands.values import COUNT, POSITIVE
+from mixed_traffic.commands.values import COUNT, POSITIVE, Whole
 
 
 def _out_path(out: str, name: str, track: str, batch: bool, suite: str, held_out: bool = False) -> Path:
@@ -125,6 +125,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
         write_results,
     )
     from mixed_traffic.benchmark.journal import JournalError
+    from mixed_traffic.benchmark.lockstep import DEFAULT_LOCKSTEP
 
     try:
         from mixed_traffic.benchmark.suite import CURRENT
@@ -157,6 +158,7 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
                 sandboxed=not args.unsandboxed,
                 seed_key=key,
                 journal=journal,
+                lockstep=DEFAULT_LOCKSTEP if args.lockstep is None else args.lockstep,
             )
         except BaseException:
             journal.close()  # kept: --resume continues from it
@@ -174,6 +176,12 @@ def evaluate_one(target: str, args, batch: bool) -> Path:
     if key is None:
         print("(public development seeds: a policy may know them; --seed-key FILE plays held-out seeds)")
     return out
+
+
+def _lockstep(text: str) -> int:
+    from mixed_traffic.benchmark.protocol import MAX_SLOTS  # here: the package loads when the option is given
+
+    return Whole(1, MAX_SLOTS)(text)
 
 
 def _one_line(error: BaseException) -> str:
@@ -244,6 +252,13 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=COUNT, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
     p.add_argument(
         "--ray", nargs="?", const="", default=None, metavar="ADDRESS", help="run the tasks on Ray (local, or ADDRESS)"
+    )
+    p.add_argument(
+        "--lockstep",
+        type=_lockstep,
+        metavar="K",
+        help="tasks each worker plays side by side, their decisions in one round trip to its policy process "
+        "(default 8; 1: one at a time; the results are the same for any K)",
     )
     p.add_argument("--scenarios", nargs="+", metavar="NAME", help="only these scenarios (a quick look)")
     p.add_argument("--episodes", type=COUNT, help="at most N seeds per scenario, N epochs in training (a quick look)")

@@ -13,15 +13,20 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Whole:
-    """A whole number of at least ``minimum``."""
+    """A whole number of at least ``minimum`` (and at most ``maximum``, where one is given)."""
 
     minimum: int = 0
+    maximum: int | None = None
 
     def __call__(self, text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             value = None
+        if self.maximum is not None and (value is None or not self.minimum <= value <= self.maximum):
+            raise argparse.ArgumentTypeError(
+                f"must be a whole number from {self.minimum} to {self.maximum}, got {text!r}"
+            )
         if value is None or value < self.minimum:
             raise argparse.ArgumentTypeError(f"must be a whole number of at least {self.minimum}, got {text!r}")
         return value
