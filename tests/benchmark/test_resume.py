@@ -12,7 +12,8 @@ from mixed_traffic.benchmark.journal import journal_path
 from mixed_traffic.benchmark.results import read_results
 
 SUBMISSIONS = Path(__file__).resolve().parents[2] / "leaderboard" / "submissions"
-RUN = ["--scenarios", "paper-random", "dense-highway", "--episodes", "24", "--workers", "2", "--unsandboxed"]
+# one worker: the two scenarios' tasks play side by side (lockstep), their records journalled as each episode ends
+RUN = ["--scenarios", "paper-random", "dense-highway", "--episodes", "24", "--workers", "1", "--unsandboxed"]
 
 
 def lines(path: Path) -> int:
@@ -49,6 +50,8 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_results(tmp
         assert evaluate(resumed, "--resume", kill_at=at) is None
     assert evaluate(resumed, "--resume") == 0
     assert read_results(resumed) == read_results(whole)
+    alone = tmp_path / "alone.json"  # and both are the results of one task at a time
+    assert evaluate(alone, "--lockstep", "1") == 0 and read_results(alone) == read_results(whole)
     assert not journal_path(resumed).exists()
 
 
