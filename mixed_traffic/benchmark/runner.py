@@ -11,6 +11,7 @@ any number of workers, locally or on Ray. Wall times go to a separate timing rec
 
 from __future__ import annotations
 
+import math
 import subprocess
 import time
 from collections.abc import Callable
@@ -52,6 +53,7 @@ class Executor:
         self.journal = journal
         self.pool = None
         self.cpu_seconds = 0.0  # [s] the local workers' CPU time on tasks
+        self.ready_at = math.nan  # [s, monotonic] when the first local worker was ready to play
 
     def __enter__(self) -> Executor:
         if self.ray_address is None:
@@ -61,6 +63,7 @@ class Executor:
     def __exit__(self, *exc) -> None:
         if self.pool is not None:
             self.cpu_seconds = self.pool.cpu_seconds
+            self.ready_at = self.pool.ready_at
             self.pool.close()
 
     def run(self, tasks: list[Task], on_record, names: dict[str, str] | None = None) -> list[list[dict]]:
@@ -187,6 +190,7 @@ def evaluate(
         "workers": workers,
         "lockstep": lockstep,
         "worker_cpu_seconds": round(executor.cpu_seconds, 3),
+        **({} if math.isnan(executor.ready_at) else {"ready_seconds": round(executor.ready_at - started, 3)}),
         "ray": ray_address is not None,
         "sandboxed": sandboxed,
     }

@@ -779,6 +779,7 @@ class SandboxPool:
         self.workers = [_Worker(*args) for _ in range(max(1, workers))]
         self.cpu_seconds = 0.0  # [s] CPU time the workers and their policies spent on tasks
         self.budget_end = math.inf  # the run's total wall clock ends here, counted from the first ready worker
+        self.ready_at = math.nan  # [s, monotonic] when the first worker was ready
 
     def __enter__(self) -> SandboxPool:
         return self
@@ -851,7 +852,8 @@ class SandboxPool:
             if kind == "ready":
                 worker.ready, worker.deadline = True, math.inf  # idle: no deadline until it has a task
                 if self.budget_end == math.inf:
-                    self.budget_end = time.monotonic() + self.limits.total_seconds
+                    self.ready_at = time.monotonic()
+                    self.budget_end = self.ready_at + self.limits.total_seconds
             elif kind == "record":
                 results[task_id].append(payload)
                 worker.deadline = time.monotonic() + self._patience
