@@ -11,7 +11,14 @@ evaluation drive. They call, per decision::
 and per epoch ``begin_epoch(epoch)`` / ``epoch_stats()``. A learner that sets
 ``many_envs = True`` can play several episodes at once (``train(..., num_envs=N)``): the
 loop then passes ``env_index=i`` (0 to N - 1) to ``act``, ``observe``, ``begin_epoch`` and
-``epoch_stats``, so that what it keeps per episode is kept per env. ``save(path)`` / ``load(path)``
+``epoch_stats``, so that what it keeps per episode is kept per env.
+
+The benchmark builds one learner per task and may play several tasks side by side in one
+process (``evaluate --lockstep K``); a learner class may define the classmethod
+``act_batch(learners, observations, snapshots, explore=False)``, which then answers for
+all of them at once (one action per learner, in order, what each ``act`` would return).
+
+``save(path)`` / ``load(path)``
 write and read the learner's state as tensors and plain numbers only, so a checkpoint
 loads with ``torch.load(weights_only=True)`` and never runs code.
 
