@@ -80,7 +80,7 @@ class Ledger:
     def request(self, slots: list[Slot], message: bytes, expected: str):
         """Send ``message`` on behalf of ``slots``; charge its time to them in equal shares."""
         limit, n = self.limits.episode_seconds, len(slots)
-        least = min(slots, key=lambda s: s.wall)
+        least = max(slots, key=lambda s: s.wall)  # the one with the least time left
         self.process.deadline = time.monotonic() + min(limit, n * (limit - least.wall))
         self.process.window = limit
         self.flight, self.started = slots, time.monotonic()
