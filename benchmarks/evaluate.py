@@ -6,7 +6,7 @@
 
 For each lockstep K and worker count it evaluates every submission in turn (the CLI's path:
 sandboxed worker processes, each playing K tasks side by side; ``--lockstep 1``: one at a
-time), writes the results to ``OUT/lockstep-K/workers-W/NAME.json`` and prints the wall time
+time), writes the results to ``OUT/I-lockstep-K/workers-W/NAME.json`` (I: the run's place) and prints the wall time
 per submission and in all, the workers' CPU time (theirs and their policy processes'),
 the episodes played, and the speed-up over the first worker count. It checks that every
 run gave byte-identical results (but for the commit, which moves if someone commits during
@@ -79,7 +79,7 @@ def main() -> None:
     args = parser.parse_args()
     suite = get_suite(args.suite)
     report, texts, bare = {}, {}, {}
-    for lockstep in args.lockstep:
+    for run, lockstep in enumerate(args.lockstep):  # repeat a K to alternate: --lockstep 1 8 1 8
         for workers in args.workers:
             total, row = 0.0, {}
             for name in args.submissions:
@@ -100,7 +100,9 @@ def main() -> None:
                     row[name].update(
                         cpu_over_bare=round(cpu / env, 2), wall_over_bare=round(playing * workers / env, 2)
                     )
-                write_results(Path(args.out) / f"lockstep-{lockstep}" / f"workers-{workers}" / f"{name}.json", results)
+                write_results(
+                    Path(args.out) / f"{run}-lockstep-{lockstep}" / f"workers-{workers}" / f"{name}.json", results
+                )
                 texts.setdefault(name, set()).add(dumps(compared(results)))  # all but commit and version
                 ratio = f"  x{row[name]['cpu_over_bare']} CPU, x{row[name]['wall_over_bare']} wall" if args.bare else ""
                 print(
@@ -109,7 +111,7 @@ def main() -> None:
                     flush=True,
                 )
             cpu_total = round(sum(r["worker_cpu_seconds"] for r in row.values()), 1)
-            report[f"lockstep {lockstep}, workers {workers}"] = {
+            report[f"{run}: lockstep {lockstep}, workers {workers}"] = {
                 "total_seconds": round(total, 1),
                 "worker_cpu_seconds": cpu_total,
                 "submissions": row,
