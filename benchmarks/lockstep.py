@@ -33,8 +33,8 @@ class Tasks:
     def __init__(self, tasks: list[Task]):
         self.queue = [*enumerate(tasks), None]
 
-    def poll(self) -> bool:
-        return bool(self.queue)
+    def poll(self) -> bool:  # None only once the worker has played every task, as the pool sends it
+        return bool(self.queue) and self.queue[0] is not None
 
     def recv(self):
         return self.queue.pop(0)
