@@ -110,7 +110,6 @@ class Ledger:
             shares[slot] = shares.get(slot, 0.0) + (now - max(self.started, self.read_at)) / len(self.flight)
         shares = {slot: share for slot, share in shares.items() if slot in self.slots} or {s: 1.0 for s in self.slots}
         self.since_reading, self.read_at = {}, now
-        self.process._cpu_checked = now
         cgroup = self.process.cgroup
         if cgroup is not None and cgroup.out_of_memory():
             slot = (self.flight or self.slots or [None])[0]
@@ -223,7 +222,8 @@ def play(conn, submission: Submission, limits: Limits, process: PolicyProcess, l
     try:
         _play(conn, submission, limits, process, lockstep, slots)
     except PolicyError as error:
-        raise TaskFailed(slots[error.slot].task_id, str(error)) from None
+        slot = slots.get(error.slot)
+        raise TaskFailed(None if slot is None else slot.task_id, str(error)) from None
 
 
 def _play(conn, submission, limits, process, lockstep: int, slots: dict[int, Slot]) -> None:
@@ -276,8 +276,8 @@ def _cpu_seconds_used(process: PolicyProcess) -> float:
 
 
 class TaskFailed(Exception):
-    """The submission failed in task ``task_id``: ``message`` says how."""
+    """The submission failed in task ``task_id`` (None: in none known): ``message`` says how."""
 
-    def __init__(self, task_id: int, message: str):
+    def __init__(self, task_id: int | None, message: str):
         super().__init__(message)
         self.task_id, self.message = task_id, message

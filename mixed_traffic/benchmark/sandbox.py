@@ -23,7 +23,8 @@ Two kinds of process, and only one of them runs submitted code:
 
 The worker holds the deadlines: a wall clock per episode (learner construction included)
 and a CPU-time limit per episode for the policy's whole tree, which it reads about once a
-second while it waits; the pool holds the run's total budget. Nothing the policy sends
+second while it waits, each charged per episode where a worker plays several tasks side by
+side (:mod:`~mixed_traffic.benchmark.lockstep`); the pool holds the run's total budget. Nothing the policy sends
 moves them. An exception in the submission, an
 invalid action or message, a policy process that dies (segfault, ``os._exit``, a limit)
 or one that stops replying is a :class:`SubmissionError`: the workers and their policy
