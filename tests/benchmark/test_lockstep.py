@@ -2,18 +2,21 @@
 
 import dataclasses
 import textwrap
+import time
 
 import numpy as np
 import pytest
 
 import mixed_traffic
-from mixed_traffic.benchmark import SubmissionError, evaluate, load_submission, protocol
+from mixed_traffic.benchmark import Limits, SubmissionError, evaluate, load_submission, protocol
 from mixed_traffic.benchmark.results import dumps
 from mixed_traffic.env.observe import EGO_OBS_SIZE, MV_OBS_SIZE
 
 SCENARIOS = ["paper-random", "dense-highway"]
 
 AGENTS = """
+import time
+
 from mixed_traffic.common.actions import BRAKE, KEEP, action_index
 from mixed_traffic.learner import Learner
 
@@ -22,6 +25,13 @@ class FailsOnDense(Learner):
     def act(self, observation, snapshot=None, explore=False):
         if self.scenario.name == "dense-highway" and snapshot.time > 1.0:
             raise RuntimeError("broke on the dense highway")
+        return 4
+
+
+class HangsOnDense(Learner):
+    def act(self, observation, snapshot=None, explore=False):
+        if self.scenario.name == "dense-highway" and snapshot.time > 1.0:
+            time.sleep(600)
         return 4
 
 
@@ -46,7 +56,7 @@ def suite(tiny_suite):
 @pytest.fixture
 def batched(tmp_path):
     root = tmp_path / "lockstep"
-    for name, cls in (("fails-on-dense", "FailsOnDense"), ("batched", "Batched")):
+    for name, cls in (("fails-on-dense", "FailsOnDense"), ("hangs-on-dense", "HangsOnDense"), ("batched", "Batched")):
         folder = root / name
         folder.mkdir(parents=True)
         (folder / "submission.toml").write_text(f'name = "{name}"\n[agent]\nentry_point = "agents_here:{cls}"\n')
@@ -80,6 +90,13 @@ def test_the_training_track_in_lockstep_gives_the_same_bytes(submissions, suite)
 def test_a_failure_in_one_slot_names_the_task_of_that_slot(batched, suite):
     with pytest.raises(SubmissionError, match="on dense-highway .*broke on the dense highway"):
         run(batched / "fails-on-dense", suite, workers=1, episodes=9, lockstep=4)
+
+
+def test_a_policy_that_hangs_in_one_slot_is_stopped_at_the_episode_limit(batched, suite):
+    started = time.monotonic()
+    with pytest.raises(SubmissionError, match="stopped responding"):
+        run(batched / "hangs-on-dense", suite, workers=1, episodes=9, lockstep=4, limits=Limits(episode_seconds=3))
+    assert time.monotonic() - started < 60  # one wait of at most the 3 s limit, not the 600 s sleep
 
 
 def test_act_batch_is_used_where_the_submission_defines_it(submissions, batched, suite):
