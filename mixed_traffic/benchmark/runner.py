@@ -143,7 +143,8 @@ def evaluate(
     ``journal``: records are added to it as they arrive, and tasks it holds whole are not
     played again (:mod:`~mixed_traffic.benchmark.journal`). ``lockstep``: the tasks each local
     worker plays side by side (:mod:`~mixed_traffic.benchmark.lockstep`; 1: one at a time);
-    the results are the same bytes for any value. On Ray each task plays alone.
+    the results are the same bytes for any value; a submission with ``lockstep = false``
+    plays one task at a time. On Ray each task plays alone.
 
     ``ray_address``: None runs locally; True or "" starts or joins a local Ray; a string joins
     that cluster. Raises :class:`SubmissionError` when the submission fails, and
@@ -157,6 +158,8 @@ def evaluate(
         raise SuiteError(f"unknown results format {format!r}; formats: {', '.join(map(str, FORMATS))}")
     if format == 1 and seed_key is not None:
         raise SuiteError("results format 1 has no held-out seeds; a seed key needs format 2")
+    if not submission.lockstep:  # it keeps state outside its learner: one task at a time per policy process
+        lockstep = 1
     if limits.planned_episodes is None:  # the run's total time budget follows from the suite's size
         limits = replace(limits, planned_episodes=_planned_episodes(suite, track, scenarios, episodes))
     started = time.perf_counter()

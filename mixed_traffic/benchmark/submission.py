@@ -12,6 +12,7 @@ checkpoint = "model.pt"          # ... with its weights, a file in this folder (
 # checkpoint = ["seed-0.pt", "seed-1.pt", "seed-2.pt"]  # ... or several, played in turn
 options = { }                    # keyword arguments for the learner's constructor
 # entry_point = "my_agent:MyLearner"   # ... or a Learner subclass in a module of this folder
+# lockstep = false               # its tasks one at a time in a policy process (state kept outside the learner)
 ```
 
 Parsing here only reads the TOML and checks files: submitted code is imported and
@@ -40,7 +41,7 @@ from typing import Any
 from urllib.parse import urlsplit
 
 TOP_KEYS = {"name", "authors", "description", "link", "agent"}
-AGENT_KEYS = {"learner", "checkpoint", "options", "entry_point"}
+AGENT_KEYS = {"learner", "checkpoint", "options", "entry_point", "lockstep"}
 ENTRY_POINT = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9-]{0,63}")  # ASCII only: no look-alike letters, no paths
 NAME_RULE = "1 to 64 ASCII letters, digits or '-', starting with a letter or digit"
@@ -70,6 +71,7 @@ class Submission:
     options: dict = field(default_factory=dict)
     files_sha256: str = ""  # :func:`files_sha256` of the folder when it was loaded
     checkpoint_sha256: tuple[str, ...] = ()  # of each checkpoint, in order, as hashed when the folder was loaded
+    lockstep: bool = True  # False: its policy process plays one task at a time (evaluate's --lockstep 1)
 
     @property
     def checkpoints(self) -> tuple[str, ...]:
@@ -93,6 +95,8 @@ class Submission:
             agent["checkpoint_sha256"] = hashes if several else hashes[0]
         if self.options:
             agent["options"] = self.options
+        if not self.lockstep:
+            agent["lockstep"] = False
         return {
             "name": self.name,
             "authors": list(self.authors),
@@ -277,6 +281,7 @@ def load_submission(folder: str | Path, max_bytes: int = MAX_SUBMISSION_MB * 2**
         options=dict(agent.get("options", {})),
         files_sha256=_combined(hashes),
         checkpoint_sha256=tuple(hashes[posixpath.normpath(name)] for name in checkpoints),
+        lockstep=agent.get("lockstep", True),
     )
 
 
@@ -314,6 +319,8 @@ def _agent_problem(agent: dict, folder: Path, files: dict[str, str]) -> str | No
         return f"[agent] 'entry_point' must look like 'module:Class', got {agent['entry_point']!r}"
     if not isinstance(agent.get("options", {}), dict):
         return "[agent] 'options' must be a table"
+    if not isinstance(agent.get("lockstep", True), bool):
+        return "[agent] 'lockstep' must be true or false"
     checkpoint = agent.get("checkpoint")
     if checkpoint is None:
         return None

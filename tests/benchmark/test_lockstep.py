@@ -35,6 +35,15 @@ class HangsOnDense(Learner):
         return 4
 
 
+CALLS = [0]  # a module's global: every slot's learner counts on it
+
+
+class Counts(Learner):
+    def act(self, observation, snapshot=None, explore=False):
+        CALLS[0] += 1
+        return 4 if CALLS[0] % 7 else 1
+
+
 class Batched(Learner):
     # act keeps the lane and the speed (as Steady does); act_batch brakes: the records tell which ran
 
@@ -56,10 +65,17 @@ def suite(tiny_suite):
 @pytest.fixture
 def batched(tmp_path):
     root = tmp_path / "lockstep"
-    for name, cls in (("fails-on-dense", "FailsOnDense"), ("hangs-on-dense", "HangsOnDense"), ("batched", "Batched")):
+    for name, cls, more in (
+        ("fails-on-dense", "FailsOnDense", ""),
+        ("hangs-on-dense", "HangsOnDense", ""),
+        ("batched", "Batched", ""),
+        ("counts", "Counts", ""),
+        ("counts-alone", "Counts", "lockstep = false\n"),
+    ):
         folder = root / name
         folder.mkdir(parents=True)
-        (folder / "submission.toml").write_text(f'name = "{name}"\n[agent]\nentry_point = "agents_here:{cls}"\n')
+        agent = f'entry_point = "agents_here:{cls}"\n{more}'
+        (folder / "submission.toml").write_text(f'name = "{name}"\n[agent]\n{agent}')
         (folder / "agents_here.py").write_text(textwrap.dedent(AGENTS))
     return root
 
@@ -126,3 +142,14 @@ def test_a_batch_carries_each_slots_request_aligned_and_whole():
     assert failure == "RuntimeError: x" and failure.slot == 3
     with pytest.raises(protocol.ProtocolError, match="not a list of 2"):
         protocol.parse_reply(b'{"actions": [4]}', "actions", 2)
+
+
+def test_a_submission_with_state_outside_its_learner_can_declare_one_task_at_a_time(batched, suite):
+    def records(name, lockstep):
+        results = run(batched / name, suite, workers=1, episodes=9, lockstep=lockstep)
+        return [results["scenarios"][n]["episode_records"]["fingerprint"] for n in SCENARIOS]
+
+    assert records("counts", 5) != records("counts", 1)  # the slots' calls interleave on its global
+    assert records("counts-alone", 5) == records("counts-alone", 1) == records("counts", 1)
+    described = load_submission(batched / "counts-alone").describe()["agent"]
+    assert described["lockstep"] is False and "lockstep" not in load_submission(batched / "counts").describe()["agent"]
