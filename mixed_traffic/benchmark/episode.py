@@ -90,6 +90,8 @@ def evaluate_episode(
     called with the first snapshot, after the env's reset.
     """
 
+    brake = getattr(learner, "brake_deceleration", lambda: None)  # a Learner's; a bare policy has none
+
     def learn(transition: Transition) -> None:
         learner.observe(transition)
         learner.update()
@@ -99,7 +101,7 @@ def evaluate_episode(
         observation, snapshot = next(steps)
         while True:
             action = learner.act(observation, snapshot, explore=explore)
-            observation, snapshot = steps.send((action, learner.brake_deceleration()))
+            observation, snapshot = steps.send((action, brake()))
     except StopIteration as done:
         return done.value
 

@@ -2,6 +2,7 @@ import json
 
 import pytest
 
+from mixed_traffic.benchmark.suite import CURRENT
 from mixed_traffic.cli import main
 
 
@@ -21,7 +22,7 @@ def test_a_good_submission_writes_results_and_timing_apart(submissions, tmp_path
     code, out = evaluate(submissions, tmp_path, "cruise")
     assert code == 0
     results = json.loads(out.read_text())
-    assert results["submission"]["name"] == "cruise" and results["suite"] == "v2"  # the current suite
+    assert results["submission"]["name"] == "cruise" and results["suite"] == CURRENT  # the current suite
     assert "failure_ratio" in results["overall"]
     assert "wall_seconds" in json.loads((tmp_path / "results.timing.json").read_text())
     assert not list(tmp_path.glob(".*.tmp"))
@@ -64,7 +65,7 @@ def test_a_batch_goes_on_past_a_failed_submission(submissions, tmp_path, capsys)
     assert code == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("mixed-traffic: error:")]
     assert len(errors) == 2
-    assert sorted(p.name for p in out.glob("*.json")) == ["steady.v2.json", "steady.v2.timing.json"]
+    assert sorted(p.name for p in out.glob("*.json")) == [f"steady.{CURRENT}.json", f"steady.{CURRENT}.timing.json"]
 
 
 def test_ray_without_ray_installed_is_a_clear_error(submissions, tmp_path, capsys, monkeypatch):
