@@ -140,14 +140,16 @@ def summary(records: list[dict]) -> dict[str, dict]:
 def markdown(table: dict[str, dict]) -> str:
     head = (
         "| variant | runs | episodes | collisions | off-road | mean score | progress | return "
-        "| interventions per episode | episodes sharing a lane | least gap median (10 %) [m] | under 2 m | least TTC 10 % [s] |"
+        "| interventions per episode | episodes sharing a lane | least gap median (10 %) [m] | under 2 m "
+        "| least TTC 10 % [s] |"
     )
     lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for v, t in sorted(table.items(), key=lambda item: (item[1]["collisions"], -item[1]["score"])):
         lines.append(
             f"| {v} | {t['runs']} | {t['episodes']} | {t['collisions']} | {t['off_road']} | {t['score']:.3f} "
             f"| {t['progress']:.3f} | {t['return']:.0f} | {t['interventions_per_episode']:.1f} | {t['shared_lane']} "
-            f"| {t['min_gap_median']:.1f} ({t['min_gap_p10']:.1f}) | {100 * t['under_2_m']:.1f}% | {t['min_ttc_p10']:.2f} |"
+            f"| {t['min_gap_median']:.1f} ({t['min_gap_p10']:.1f}) | {100 * t['under_2_m']:.1f}% "
+            f"| {t['min_ttc_p10']:.2f} |"
         )
     return "\n".join(lines)
 
@@ -167,8 +169,10 @@ def figure(records: list[dict], table: dict[str, dict], path: Path) -> None:
     left.set_xlabel("mean driving score (deployment)")
     left.set_ylabel("collisions per 100 episodes (deployment)")
     left.grid(alpha=0.3)
-    gaps = [[min(r["min_gap"], 30.0) for r in records if r["variant"] == name and r["min_gap"] is not None] or [np.nan]
-            for name in names]
+    gaps = [
+        [min(r["min_gap"], 30.0) for r in records if r["variant"] == name and r["min_gap"] is not None] or [np.nan]
+        for name in names
+    ]
     right.boxplot(gaps, vert=False, whis=(5, 95), showfliers=False)
     right.set_yticks(range(1, len(names) + 1), [n.removeprefix("safe-ddqn-") for n in names], fontsize=8)
     right.set_xlabel("least bumper gap to an MV in the ego's lane per episode [m] (quartiles, 5-95 %)")

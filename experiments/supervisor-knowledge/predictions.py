@@ -57,7 +57,7 @@ def main(argv=None) -> int:
             snapshot = env.snapshot()
             still = np.abs(snapshot.lateral_speed[1:]) <= CHANGING_SPEED  # not yet moving sideways
             starts = still & (np.asarray(snapshot.mv_lateral_actions) != KEEP)
-            predicted = {name: still & (s.predict_mv_lateral_speeds(snapshot) != 0.0) for name, s in supervisors.items()}
+            predicted = {n: still & (s.predict_mv_lateral_speeds(snapshot) != 0.0) for n, s in supervisors.items()}
             counts["decisions"] += 1
             counts["starts"] += int(starts.sum())
             first = next(iter(predicted.values()))

@@ -29,9 +29,8 @@ def test_the_board_takes_no_results_of_a_draft_suite(tmp_path, monkeypatch):
     import dataclasses
     import json
 
-    from mixed_traffic.benchmark import suite as suites
-
     from mixed_traffic.benchmark import evaluate, load_submission
+    from mixed_traffic.benchmark import suite as suites
     from mixed_traffic.benchmark.leaderboard import load_board
     from mixed_traffic.benchmark.results import dumps, write_results
 
