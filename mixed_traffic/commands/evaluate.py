@@ -247,7 +247,7 @@ def register(subparsers) -> None:
         "see docs/benchmark.md. A failing submission is reported and the batch goes on.",
     )
     p.add_argument("submission", nargs="+", help="submission name(s) or folder(s)")
-    p.add_argument("--suite", help="suite version: v2 (the default, the current suite) or v1 (frozen)")
+    p.add_argument("--suite", help="suite version: v3 (the default, the current suite), or v2 or v1 (frozen)")
     p.add_argument("--track", choices=["deployment", "training"], default="deployment")
     p.add_argument("--workers", type=COUNT, default=os.cpu_count() or 1, help="worker processes (default: the cores)")
     p.add_argument(
