@@ -45,3 +45,30 @@ def test_the_board_takes_no_results_of_a_draft_suite(tmp_path, monkeypatch):
     (tmp_path / "results").mkdir()
     write_results(tmp_path / "results" / "cruise.v3.json", json.loads(dumps(results)))
     assert any("v3 is a draft" in line for line in load_board(tmp_path).refused)
+
+
+def test_stored_v3_results_reproduce_on_their_first_held_out_episodes():
+    """Suite v3 is frozen: round 2's published key replays its stored baseline results."""
+    import json
+
+    from mixed_traffic.benchmark import evaluate, load_submission
+    from mixed_traffic.benchmark.results import dumps
+    from mixed_traffic.benchmark.seeds import SeedKey
+
+    leaderboard = Path(__file__).resolve().parents[2] / "leaderboard"
+    old = json.loads((leaderboard / "results" / "rule-based.v3.held-out.json").read_text(encoding="utf-8"))
+    key = SeedKey.from_file(leaderboard / "keys" / "round-2.key")
+    results, _ = evaluate(
+        load_submission(leaderboard / "submissions" / "rule-based"), get_suite("v3"), episodes=2, seed_key=key
+    )
+    new = json.loads(dumps(results))
+    assert new["seed_key_sha256"] == old["seed_key_sha256"]
+    for scenario, before in old["scenarios"].items():
+        after = new["scenarios"][scenario]["episode_records"]
+        columns = list(after)
+        first = [dict(zip(columns, values, strict=True)) for values in zip(*after.values(), strict=True)]
+        stored = [
+            dict(zip(columns, values, strict=True))
+            for values in zip(*(before["episode_records"][c] for c in columns), strict=True)
+        ]
+        assert first == stored[: len(first)], scenario
