@@ -38,20 +38,27 @@ from mixed_traffic.learner import make_learner
 BASELINES = ["safe-ddqn", "ddqn", "rule-based", "cruise", "random"]
 
 
+def bare_decisions(scenario: str, seeds: list[int], learner: str, learner_seed: int) -> int:
+    """Play ``seeds`` of ``scenario`` with ``learner`` in this process, the env alone; the decisions made."""
+    env = mixed_traffic.ego_env(scenario)
+    policy = make_learner(learner, env.scenario, seed=learner_seed)
+    decisions = 0
+    for seed in seeds:
+        observation, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            observation, _, terminated, truncated, _ = env.step(policy.act(observation, None))
+            done = terminated or truncated
+            decisions += 1
+    return decisions
+
+
 def bare_env(suite, results: dict, learner: str) -> dict:
     """[s] CPU time of the bare env on the episodes ``results`` played, and their decisions."""
     decisions, started = 0, time.process_time()
     for name, figures in results["scenarios"].items():
-        env = mixed_traffic.ego_env(suite.source(name))
         seeds = suite.episode_seeds(name)[: figures["seeds_played"]]
-        policy = make_learner(learner, env.scenario, seed=seeds[0])
-        for seed in seeds:
-            observation, _ = env.reset(seed=seed)
-            done = False
-            while not done:
-                observation, _, terminated, truncated, _ = env.step(policy.act(observation, None))
-                done = terminated or truncated
-                decisions += 1
+        decisions += bare_decisions(suite.source(name), seeds, learner, seeds[0])
     return {"cpu_seconds": round(time.process_time() - started, 3), "decisions": decisions}
 
 

@@ -20,11 +20,11 @@ import shutil
 import time
 from pathlib import Path
 
-import mixed_traffic
+from evaluate import bare_decisions  # benchmarks/evaluate.py, beside this script
+
 from mixed_traffic.benchmark import get_suite, load_submission
 from mixed_traffic.benchmark.lockstep import play
 from mixed_traffic.benchmark.sandbox import Limits, PolicyProcess, Task, stage_submission
-from mixed_traffic.learner import make_learner
 
 
 class Tasks:
@@ -46,15 +46,7 @@ class Tasks:
 def bare_env(tasks: list[Task], learner: str) -> tuple[float, int]:
     decisions, started = 0, time.process_time()
     for task in tasks:
-        env = mixed_traffic.ego_env(task.scenario)
-        policy = make_learner(learner, env.scenario, seed=task.learner_seed)
-        for seed in task.seeds:
-            observation, _ = env.reset(seed=seed)
-            done = False
-            while not done:
-                observation, _, terminated, truncated, _ = env.step(policy.act(observation, None))
-                done = terminated or truncated
-                decisions += 1
+        decisions += bare_decisions(task.scenario, task.seeds, learner, task.learner_seed)
     return time.process_time() - started, decisions
 
 
