@@ -162,10 +162,15 @@ def figure(records: list[dict], table: dict[str, dict], path: Path) -> None:
 
     names = sorted(table)
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.8))
+    points = defaultdict(list)  # supervisors that drove alike share a point and a label
     for name in names:
         t = table[name]
-        left.scatter(t["score"], 100 * t["collisions"] / t["episodes"], s=40)
-        left.annotate(name.removeprefix("safe-ddqn-"), (t["score"], 100 * t["collisions"] / t["episodes"]), fontsize=8)
+        points[(t["score"], 100 * t["collisions"] / t["episodes"])].append(name.removeprefix("safe-ddqn-"))
+    for k, ((score, collisions), alike) in enumerate(sorted(points.items())):
+        left.scatter(score, collisions, s=40)
+        left.annotate(
+            " = ".join(alike), (score, collisions), fontsize=8, xytext=(4, 4 + 8 * (k % 2)), textcoords="offset points"
+        )
     left.set_xlabel("mean driving score (deployment)")
     left.set_ylabel("collisions per 100 episodes (deployment)")
     left.grid(alpha=0.3)
@@ -173,9 +178,9 @@ def figure(records: list[dict], table: dict[str, dict], path: Path) -> None:
         [min(r["min_gap"], 30.0) for r in records if r["variant"] == name and r["min_gap"] is not None] or [np.nan]
         for name in names
     ]
-    right.boxplot(gaps, vert=False, whis=(5, 95), showfliers=False)
+    right.boxplot(gaps, orientation="horizontal", whis=(5, 95), showfliers=False)
     right.set_yticks(range(1, len(names) + 1), [n.removeprefix("safe-ddqn-") for n in names], fontsize=8)
-    right.set_xlabel("least bumper gap to an MV in the ego's lane per episode [m] (quartiles, 5-95 %)")
+    right.set_xlabel("least gap to an MV in the ego's lane, per episode [m]\n(box: quartiles; whiskers: 5-95 %)")
     fig.suptitle("SafeRL by what its supervisor knows of the drivers")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
