@@ -38,6 +38,8 @@ class DDQNConfig:
     learning_starts: int = 256  # transitions collected before the first update
     reward_scale: float = 0.01  # rewards are multiplied by this for learning (-2000 -> -20)
     n_step: int = 1  # rewards summed before bootstrapping (1: the paper's one-step target)
+    train_freq: int = 1  # decisions between two updates (stable-baselines3's name; 1: the paper's, every decision)
+    gradient_steps: int = 1  # mini-batch gradient steps an update (stable-baselines3's name)
 
 
 class ReplayBuffer:
@@ -213,8 +215,11 @@ class DDQN(Learner):
         self.sampler = torch.Generator().manual_seed(seed)  # mini-batches (on the CPU: same on every device)
         self.updates = 0
         self.epsilon = self.config.epsilon_start
-        if not (isinstance(self.config.n_step, int) and self.config.n_step >= 1):
-            raise ValueError(f"n_step must be a whole number of at least 1, got {self.config.n_step!r}")
+        for name in ("n_step", "train_freq", "gradient_steps"):
+            value = getattr(self.config, name)
+            if isinstance(value, bool) or not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be a whole number of at least 1, got {value!r}")
+        self.calls = 0  # update() calls: one a decision; every train_freq-th trains
         self._pending: dict[int, list[tuple]] = {}  # per env: the last decisions, not yet n-step rows
 
     def begin_epoch(self, epoch: int, env_index: int = 0) -> None:
@@ -279,9 +284,19 @@ class DDQN(Learner):
             self._emit(pending, next_obs, terminal)
 
     def update(self) -> dict[str, float]:
+        """Called once a decision: every ``train_freq``-th call, ``gradient_steps`` mini-batch steps
+        (none until the buffer holds ``learning_starts`` transitions). ``target_update_steps``
+        counts gradient steps."""
         c, b = self.config, self.buffer
-        if b.size < max(c.learning_starts, c.batch_size):
+        self.calls += 1
+        if self.calls % c.train_freq or b.size < max(c.learning_starts, c.batch_size):
             return {}
+        for _ in range(c.gradient_steps):
+            loss = self._gradient_step()
+        return {"loss": loss}
+
+    def _gradient_step(self) -> float:
+        c, b = self.config, self.buffer
         index = torch.randint(0, b.size, (c.batch_size,), generator=self.sampler)
         obs, next_obs, action, reward, terminal, steps, allowed = b.sample(index, self.device)
         allowed = allowed if self.masked_targets else None
@@ -293,7 +308,7 @@ class DDQN(Learner):
         self.updates += 1
         if self.updates % c.target_update_steps == 0:
             self.target.load_state_dict(self.online.state_dict())
-        return {"loss": loss.item()}
+        return loss.item()
 
     def state_dict(self, full: bool = True) -> dict:
         state = {"config": asdict(self.config), "online": self.online.state_dict()}
@@ -305,6 +320,7 @@ class DDQN(Learner):
                 rng=self.rng.bit_generator.state,
                 sampler=self.sampler.get_state(),
                 updates=self.updates,
+                calls=self.calls,
                 epsilon=self.epsilon,
                 pending={
                     str(env): [[torch.as_tensor(o), a, r, torch.as_tensor(n)] for o, a, r, n in entries]
@@ -323,6 +339,7 @@ class DDQN(Learner):
             self.rng.bit_generator.state = state["rng"]
             self.sampler.set_state(state["sampler"])
             self.updates, self.epsilon = int(state["updates"]), float(state["epsilon"])
+            self.calls = int(state.get("calls", 0))  # a checkpoint from before train_freq: it trained every call
             self._pending = {
                 int(env): [(o.numpy(), int(a), float(r), n.numpy()) for o, a, r, n in entries]
                 for env, entries in state.get("pending", {}).items()

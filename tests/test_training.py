@@ -189,6 +189,16 @@ def test_supervision_options_are_refused_for_an_unsupervised_learner(tmp_path, c
     assert "--braking-margin: only for a supervised learner" in capsys.readouterr().err and not out.exists()
 
 
+def test_train_freq_and_gradient_steps_reach_the_double_dqn_learner_only(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--agent", "ddqn", "--epochs", "1", "--out", str(out), "--no-progress"]
+    assert main([*argv, "--train-freq", "4", "--gradient-steps", "2"]) == 0
+    config = json.loads((out / "run.json").read_text())["learner_settings"]["config"]
+    assert (config["train_freq"], config["gradient_steps"]) == (4, 2)
+    assert main(["train", "--agent", "rule-based", "--out", str(tmp_path / "r"), "--train-freq", "4"]) == 2
+    assert "--train-freq: only for safe-ddqn, ddqn" in capsys.readouterr().err
+
+
 def test_reproduce_writes_the_table_and_both_figures(tmp_path, short):
     plan = Plan(epochs=3, seeds=(0, 1), scenario=short, eval_every=2, eval_episodes=1, epsilon_decay_epochs=2)
     table = reproduce(tmp_path, plan, workers=2)

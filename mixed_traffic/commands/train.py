@@ -49,7 +49,8 @@ def cmd_train(args) -> int:
 
 
 SUPERVISED = ("safe-ddqn",)  # the learners the supervision options below are for
-DOUBLE_DQN = ("safe-ddqn", "ddqn")  # the learners --n-step is for
+DOUBLE_DQN = ("safe-ddqn", "ddqn")  # the learners --n-step, --train-freq and --gradient-steps are for
+DOUBLE_DQN_SETTINGS = ("n_step", "train_freq", "gradient_steps")  # their options, from --n-step and the like
 SUPERVISOR_SWITCHES = ("braking_margin", "exempt_followers")  # the supervisor's departures from the paper
 LEARNER_SWITCHES = ("safe_targets", "skip_still_unsafe", "credit_fallback")  # the learner's
 
@@ -69,11 +70,13 @@ def supervision_options(args) -> dict:
         options["paper_faithful"] = True
     if supervisor:
         options["supervisor"] = supervisor
-    if args.n_step is not None:  # a Double DQN setting, for either learner
-        if args.agent not in DOUBLE_DQN:
-            raise CommandError(f"--n-step: only for {', '.join(DOUBLE_DQN)}, not {args.agent!r}")
-        options["n_step"] = args.n_step
-    supervised = {key: value for key, value in options.items() if key != "n_step"}
+    for name in DOUBLE_DQN_SETTINGS:  # Double DQN settings, for either learner
+        if getattr(args, name) is not None:
+            if args.agent not in DOUBLE_DQN:
+                flag = "--" + name.replace("_", "-")
+                raise CommandError(f"{flag}: only for {', '.join(DOUBLE_DQN)}, not {args.agent!r}")
+            options[name] = getattr(args, name)
+    supervised = {key: value for key, value in options.items() if key not in DOUBLE_DQN_SETTINGS}
     if supervised and args.agent not in SUPERVISED:
         flags = (
             "supervisor_prediction",
@@ -271,6 +274,18 @@ def register(commands) -> None:
         metavar="N",
         help="ddqn, safe-ddqn: rewards of N decisions summed before the target bootstraps "
         "(default: safe-ddqn 10, 1 with --paper-faithful; ddqn 1, the paper's)",
+    )
+    train.add_argument(
+        "--train-freq",
+        type=COUNT,
+        metavar="N",
+        help="ddqn, safe-ddqn: decisions between two updates, stable-baselines3's train_freq (default: 1, the paper's)",
+    )
+    train.add_argument(
+        "--gradient-steps",
+        type=COUNT,
+        metavar="N",
+        help="ddqn, safe-ddqn: mini-batch gradient steps an update, stable-baselines3's gradient_steps (default: 1)",
     )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=cmd_train)

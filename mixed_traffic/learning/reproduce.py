@@ -162,7 +162,7 @@ def _train_one(folder: str, variant: str, seed: int, plan: Plan) -> dict:
 
 
 # Learner settings recorded now that runs trained before them lack: the value their code had.
-SETTINGS_ADDED = {"config.n_step": 1}
+SETTINGS_ADDED = {"config.n_step": 1, "config.train_freq": 1, "config.gradient_steps": 1}
 
 
 def _asked(variant: str, plan: Plan) -> tuple[str, dict]:

@@ -330,3 +330,47 @@ def test_n_step_targets_discount_by_the_rows_own_steps():
     got = double_dqn_targets(learner.online, learner.target, reward, next_obs, terminal, gamma)
     value = learner.target(next_obs).gather(1, learner.online(next_obs).argmax(1, keepdim=True)).squeeze(1)
     assert torch.allclose(got, reward + (1 - terminal) * 0.5**steps * value)
+
+
+@pytest.mark.parametrize("train_freq, gradient_steps", [(1, 1), (4, 1), (10, 1), (4, 2)])
+def test_train_freq_and_gradient_steps_set_how_often_and_how_much_it_learns(train_freq, gradient_steps):
+    learner = DDQN(
+        mixed_traffic.load_scenario("paper-two-lane"),
+        learning_starts=64,
+        batch_size=64,
+        train_freq=train_freq,
+        gradient_steps=gradient_steps,
+    )
+    for t in transitions(200):
+        learner.observe(t)
+    with torch_threads(1):
+        losses = [learner.update() for _ in range(40)]
+    assert learner.updates == (40 // train_freq) * gradient_steps
+    assert [bool(loss) for loss in losses] == [(call + 1) % train_freq == 0 for call in range(40)]
+
+
+def test_the_train_freq_schedule_survives_a_checkpoint(tmp_path):
+    scenario = mixed_traffic.load_scenario("paper-two-lane")
+
+    def fresh():
+        return DDQN(scenario, learning_starts=64, batch_size=64, train_freq=3)
+
+    learner = fresh()
+    for t in transitions(200):
+        learner.observe(t)
+    with torch_threads(1):
+        for _ in range(5):  # the sixth call trains
+            learner.update()
+        learner.save(tmp_path / "full.pt", full=True)
+        restored = fresh()
+        restored.load(tmp_path / "full.pt")
+        assert bool(restored.update()) and bool(learner.update())
+    for a, b in zip(learner.online.parameters(), restored.online.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["train_freq", "gradient_steps"])
+def test_train_freq_and_gradient_steps_must_be_whole_and_positive(name):
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match=name):
+            DDQN(mixed_traffic.load_scenario("paper-two-lane"), **{name: bad})
