@@ -44,6 +44,12 @@ def assert_refused(root, capsys, file: str, *fragments: str, also: tuple[str, ..
     return about[0]
 
 
+def deployment_results(root, name: str) -> tuple[str, ...]:
+    """The names of submission ``name``'s deployment results on the board, in every suite."""
+    files = (root / "results").glob(f"{name}.*json")
+    return tuple(sorted(p.name for p in files if p.name.split(".")[-2] not in ("timing", "training")))
+
+
 def edit(root, name: str, change) -> None:
     path = root / "results" / name
     data = read_results(path)
@@ -188,14 +194,14 @@ def test_results_whose_folder_names_another_submission_are_refused(board, capsys
         capsys,
         "cruise.json",
         "'name' is 'rule-based' but the folder is 'cruise'",
-        also=("cruise.v2.held-out.json", "cruise.v2.json"),
+        also=tuple(n for n in deployment_results(board, "cruise") if n != "cruise.json"),
     )
 
 
 def test_results_of_a_folder_whose_files_changed_are_refused(board, capsys):
     (board / "submissions" / "ddqn" / "seed-0.pt").write_bytes(b"other weights")
     status, lines = build(board, capsys)
-    names = ("ddqn.json", "ddqn.training.json", "ddqn.v2.held-out.json", "ddqn.v2.json", "ddqn.v2.training.json")
+    names = tuple(sorted(p.name for p in (board / "results").glob("ddqn.*json") if ".timing." not in p.name))
     assert status == 2 and len(lines) == len(names) + 1  # every result of ddqn, and the summary
     for line, name in zip(lines, names, strict=False):
         assert line.startswith(f"mixed-traffic: error: {name}: the files of ") and "not those evaluated" in line
@@ -204,7 +210,8 @@ def test_results_of_a_folder_whose_files_changed_are_refused(board, capsys):
 
 def test_results_without_their_submission_folder_are_refused(board, capsys):
     shutil.rmtree(board / "submissions" / "random")
-    assert_refused(board, capsys, "random.json", "does not exist", also=("random.v2.held-out.json", "random.v2.json"))
+    others = tuple(n for n in deployment_results(board, "random") if n != "random.json")
+    assert_refused(board, capsys, "random.json", "does not exist", also=others)
 
 
 def test_results_of_the_training_track_in_a_deployment_file_are_refused(board, capsys):

@@ -241,7 +241,7 @@ V1_DRAWS = {
     "paper-two-lane-mirrored": "387f47751e33f312",
     "stop-and-go": "fea022b82b8d88d2",
 }
-ADDED_SINCE = {"decisions": "deterministic", "k": 1.0, "prediction": "regret"}
+ADDED_SINCE = {"decisions": "deterministic", "k": 1.0, "prediction": "regret", "driver_model": "table-i"}
 
 
 def _without_added_keys(value):
